@@ -1,0 +1,36 @@
+# Quick start: `make demo` runs the main job on the embedded default, `make test` runs the tests.
+# Both create .venv and install the project when it is missing or pyproject.toml changed.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+JS := tests/js
+JS_STAMP := $(JS)/node_modules/.installed-stamp
+
+.PHONY: test demo lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,dev]'
+	touch $@
+
+# The independent MCAP check uses the TypeScript reader @mcap/core; skipped where npm is absent.
+$(JS_STAMP): $(JS)/package.json $(JS)/package-lock.json
+	if command -v npm >/dev/null 2>&1; then cd $(JS) && npm ci --silent --no-audit --no-fund && touch node_modules/.installed-stamp; fi
+
+test: $(STAMP) $(JS_STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest
+
+demo: $(STAMP)
+	$(BIN)/netrobot demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	for b in bench/*.py; do $(BIN)/python $$b; done
+
+clean:
+	rm -rf $(VENV) $(JS)/node_modules .pytest_cache

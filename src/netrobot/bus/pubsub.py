@@ -1,0 +1,166 @@
+"""Typed publish/subscribe over Zenoh, with every bad sample counted instead of raised.
+
+Callbacks run on Zenoh's threads: they decode, hand the result on and return quickly; a
+sample that fails to decode increments ``counters[<reason>]`` and is logged with its key.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import msgspec
+import zenoh
+
+from netrobot import codec
+from netrobot.errors import SampleError
+from netrobot.messages import DepthFrame, Sample
+
+log = logging.getLogger(__name__)
+
+
+class Counters:
+    """Thread-safe event counters, published in service health."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._counts: Counter[str] = Counter()
+
+    def incr(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self._counts[name] += n
+
+    def __getitem__(self, name: str) -> int:
+        return self._counts[name]
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._counts)
+
+
+@dataclass(frozen=True, slots=True)
+class RawSample:
+    """A sample as received, before decoding: what the recorder stores."""
+
+    key: str
+    payload: bytes
+    encoding: str
+    attachment: bytes | None
+    receive_ns: int
+
+    @property
+    def wire(self) -> codec.Wire:
+        return codec.Wire(self.payload, self.encoding, self.attachment)
+
+
+def to_raw(sample: zenoh.Sample) -> RawSample:
+    """Copy a Zenoh sample out of the callback (its buffers are only valid inside it)."""
+    attachment = sample.attachment
+    return RawSample(
+        str(sample.key_expr),
+        sample.payload.to_bytes(),
+        str(sample.encoding),
+        attachment.to_bytes() if attachment is not None else None,
+        time.time_ns(),
+    )
+
+
+class SamplePublisher:
+    """Publishes one sample type on one key, filling ``source`` and ``seq`` of each sample.
+
+    ``stamp_ns == 0`` means "now": the publisher stamps the sample with the wall clock.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        schema_name: str,
+        *,
+        source: str,
+        congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
+        express: bool = False,
+    ) -> None:
+        self.key = key
+        self.schema_name = schema_name
+        self.source = source
+        self._seq = 0
+        self._pub = session.declare_publisher(
+            key,
+            encoding=zenoh.Encoding(codec.encoding_for(schema_name)),
+            congestion_control=congestion_control,
+            express=express,
+        )
+
+    def _stamp(self, sample: Any) -> Any:
+        changes: dict[str, Any] = {"source": self.source, "seq": self._seq}
+        if sample.stamp_ns == 0:
+            changes["stamp_ns"] = time.time_ns()
+        self._seq += 1
+        return msgspec.structs.replace(sample, **changes)
+
+    def put(self, sample: Sample) -> Sample:
+        """Validate, stamp and publish a structured sample; returns what was sent."""
+        if sample.schema_name != self.schema_name:
+            raise SampleError(
+                "schema", f"{self.key} carries {self.schema_name}, not {sample.schema_name}"
+            )
+        sample = self._stamp(sample)
+        wire = codec.encode(sample)
+        self._pub.put(wire.payload)
+        return sample
+
+    def put_depth(self, header: DepthFrame, pixels: Any) -> DepthFrame:
+        """Publish a depth frame: raw pixel bytes with the JSON header as attachment."""
+        header = self._stamp(header)
+        wire = codec.encode_depth(header, pixels)
+        self._pub.put(wire.payload, attachment=wire.attachment)
+        return header
+
+    def put_wire(self, wire: codec.Wire) -> None:
+        """Publish already-encoded bytes unchanged (replay): no validation, no stamping."""
+        self._pub.put(wire.payload, encoding=wire.encoding, attachment=wire.attachment)
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+def subscribe_raw(
+    session: zenoh.Session, key_expr: str, on_sample: Callable[[RawSample], None]
+) -> zenoh.Subscriber:
+    """Subscribe to raw samples (copied out of Zenoh's buffers), for recorders and tools."""
+    return session.declare_subscriber(key_expr, lambda s: on_sample(to_raw(s)))
+
+
+def subscribe_samples(
+    session: zenoh.Session,
+    key_expr: str,
+    on_sample: Callable[[str, Any], None],
+    *,
+    counters: Counters | None = None,
+) -> zenoh.Subscriber:
+    """Subscribe to decoded samples: ``on_sample(key, sample)`` with a typed struct, or
+    ``(DepthFrame, pixels)`` for depth. Bad samples are counted and logged, never raised."""
+    counters = counters if counters is not None else Counters()
+
+    def callback(zsample: zenoh.Sample) -> None:
+        raw = to_raw(zsample)
+        try:
+            decoded = codec.decode(raw.wire, key=raw.key)
+        except SampleError as exc:
+            counters.incr(f"invalid.{exc.reason}")
+            log.warning("dropped bad sample: %s", exc)
+            return
+        counters.incr("received")
+        try:
+            on_sample(raw.key, decoded)
+        except Exception:
+            counters.incr("handler_errors")
+            log.exception("handler failed on %s", raw.key)
+
+    return session.declare_subscriber(key_expr, callback)

@@ -1,0 +1,46 @@
+"""The ``netrobot`` command line: one group, one module per family of commands."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from netrobot import __version__
+from netrobot.cli import demo, live, recordings
+from netrobot.errors import NetrobotError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="netrobot")
+@click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
+def cli(verbose: int) -> None:
+    """netrobot: a shopkeeper robot that learns from a networked sensor shop.
+
+    Services talk over Eclipse Zenoh with keys netrobot/<site>/<domain>/<kind>/<id>;
+    everything on the bus can be recorded to MCAP and replayed.
+    """
+    level = logging.WARNING - 10 * verbose
+    logging.basicConfig(
+        level=max(level, logging.DEBUG), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+
+
+for module in (recordings, live, demo):
+    for command in module.COMMANDS:
+        cli.add_command(command)
+
+
+def main() -> None:
+    """Console entry point: netrobot errors become one clear line and exit code 2."""
+    try:
+        cli.main(standalone_mode=False)
+    except click.exceptions.Abort:
+        sys.exit(130)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except NetrobotError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)

@@ -1,0 +1,104 @@
+"""Flags shared by every command that opens a session, as in the zenoh examples."""
+
+from __future__ import annotations
+
+import functools
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.console import Console
+
+from netrobot.bus.session import SessionSettings
+from netrobot.keys import DEFAULT_SITE
+
+
+def session_options(
+    default_mode: str = "peer",
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Add -e/--connect, -l/--listen, --mode, --site, -c/--config and --cfg; pass ``settings``."""
+    return functools.partial(_decorate, default_mode=default_mode)
+
+
+def _decorate(func: Callable[..., Any], *, default_mode: str) -> Callable[..., Any]:
+
+    @click.option(
+        "-e",
+        "--connect",
+        multiple=True,
+        metavar="ENDPOINT",
+        help="Endpoint to connect to, e.g. tcp/10.0.0.2:7447 (repeatable).",
+    )
+    @click.option(
+        "-l",
+        "--listen",
+        multiple=True,
+        metavar="ENDPOINT",
+        help="Endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable).",
+    )
+    @click.option(
+        "--mode",
+        type=click.Choice(["peer", "client", "router"]),
+        default=None,
+        help="Zenoh session mode (default: peer; router for 'netrobot router').",
+    )
+    @click.option(
+        "--site",
+        default=DEFAULT_SITE,
+        show_default=True,
+        help="Site name: the second chunk of every key.",
+    )
+    @click.option(
+        "-c",
+        "--config",
+        "config_file",
+        type=click.Path(dir_okay=False, path_type=Path),
+        help="Zenoh JSON5 configuration file.",
+    )
+    @click.option(
+        "--cfg",
+        "overrides",
+        multiple=True,
+        metavar="KEY:VALUE",
+        help="Zenoh config override, JSON5 value (repeatable), e.g. "
+        "'scouting/multicast/enabled:false'.",
+    )
+    @functools.wraps(func)
+    def wrapper(
+        *args: Any,
+        connect: tuple[str, ...],
+        listen: tuple[str, ...],
+        mode: str | None,
+        site: str,
+        config_file: Path | None,
+        overrides: tuple[str, ...],
+        **kwargs: Any,
+    ) -> Any:
+        settings = SessionSettings(
+            mode=mode or default_mode,
+            connect=connect,
+            listen=listen,  # type: ignore[arg-type]
+            config_file=config_file,
+            site=site,
+            overrides=overrides,
+        )
+        return func(*args, settings=settings, **kwargs)
+
+    return wrapper
+
+
+def stop_event() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, for commands that run until interrupted."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def console() -> Console:
+    """A rich console that does not squeeze tables to 80 columns when piped."""
+    return Console() if sys.stdout.isatty() else Console(width=200)

@@ -1,0 +1,249 @@
+"""record, play, info, cat, recover: MCAP recordings of the bus."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+import orjson
+from rich.table import Table
+
+from netrobot import codec
+from netrobot.bus.session import SessionSettings, open_session
+from netrobot.cli.options import console, session_options, stop_event
+from netrobot.errors import SampleError
+from netrobot.recording.player import Player, PlayOptions
+from netrobot.recording.reader import RecordedMessage, read_messages
+from netrobot.recording.recorder import Recorder, RecorderConfig
+from netrobot.recording.recover import recover as recover_file
+from netrobot.recording.summary import summarize
+from netrobot.recording.writer import RotationPolicy
+
+files_argument = click.argument(
+    "files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path)
+)
+
+
+@click.command()
+@click.argument("key_exprs", nargs=-1, metavar="[KEYEXPR]...")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path),
+    default=Path("recordings"),
+    show_default=True,
+    help="A .mcap file, or a directory for timestamped files.",
+)
+@click.option("--max-size-mb", type=float, help="Rotate to a new file at this size.")
+@click.option("--max-duration-s", type=float, help="Rotate to a new file after this long.")
+@click.option("--duration", type=float, help="Stop after this many seconds (default: on signal).")
+@click.option(
+    "--flush-interval-s",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="Close a chunk at least this often: the most a kill -9 can lose.",
+)
+@click.option("--no-validate", is_flag=True, help="Record without checking samples' schemas.")
+@click.option("--instance", help="Service instance name (default: recorder-<random>).")
+@session_options()
+def record(
+    key_exprs: tuple[str, ...],
+    output: Path,
+    max_size_mb: float | None,
+    max_duration_s: float | None,
+    duration: float | None,
+    flush_interval_s: float,
+    no_validate: bool,
+    instance: str | None,
+    settings: SessionSettings,
+) -> None:
+    """Record samples matching KEYEXPR (default netrobot/**) to MCAP.
+
+    One channel per key, the sample's JSON Schema stored, zstd chunks, log time = receive
+    time, publish time = sample stamp. Bad samples are recorded raw and counted.
+    """
+    config = RecorderConfig(
+        output=output,
+        key_exprs=key_exprs or RecorderConfig().key_exprs,
+        rotation=RotationPolicy(
+            max_bytes=int(max_size_mb * 1e6) if max_size_mb else None,
+            max_duration_s=max_duration_s,
+        ),
+        flush_interval_s=flush_interval_s,
+        validate=not no_validate,
+    )
+    stop = stop_event()
+    with open_session(settings) as session:
+        recorder = Recorder(session, config, site=settings.site, instance=instance)
+        with recorder:
+            click.echo(f"recording {', '.join(config.key_exprs)} to {output}", err=True)
+            stop.wait(duration)
+        counts = recorder.counters.snapshot()
+    for path in recorder.writer.paths:
+        click.echo(str(path))
+    click.echo(
+        f"recorded {counts.get('recorded', 0)} samples, dropped {counts.get('dropped', 0)}",
+        err=True,
+    )
+
+
+def _seconds_to_ns(files: tuple[Path, ...], start: float | None, end: float | None):
+    if start is None and end is None:
+        return None, None
+    first = next(iter(read_messages(files)), None)
+    origin = first.log_ns if first else 0
+    to_ns = lambda s: None if s is None else origin + int(s * 1e9)  # noqa: E731
+    return to_ns(start), to_ns(end)
+
+
+@click.command()
+@files_argument
+@click.option(
+    "--rate",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Speed factor; 0 = as fast as possible.",
+)
+@click.option(
+    "--topics",
+    "topics",
+    multiple=True,
+    metavar="KEYEXPR",
+    help="Only keys matching this key expression (repeatable).",
+)
+@click.option("--start", type=float, help="Start this many seconds into the recording.")
+@click.option("--end", type=float, help="Stop this many seconds into the recording.")
+@click.option("--loop", is_flag=True, help="Start again at the end, until interrupted.")
+@click.option("--include-invalid", is_flag=True, help="Also replay samples recorded as invalid.")
+@session_options()
+def play(
+    files: tuple[Path, ...],
+    rate: float,
+    topics: tuple[str, ...],
+    start: float | None,
+    end: float | None,
+    loop: bool,
+    include_invalid: bool,
+    settings: SessionSettings,
+) -> None:
+    """Publish recorded samples back with their original keys, encodings and timing.
+
+    Several files are merged by time.
+    """
+    start_ns, end_ns = _seconds_to_ns(files, start, end)
+    options = PlayOptions(
+        rate=rate,
+        topics=topics,
+        start_ns=start_ns,
+        end_ns=end_ns,
+        loop=loop,
+        include_invalid=include_invalid,
+    )
+    stop = stop_event()
+    with open_session(settings) as session:
+        stats = Player(session, files, options).run(should_stop=stop.is_set)
+    click.echo(
+        f"published {stats.published} samples in {stats.wall_s:.2f} s "
+        f"({stats.skipped_invalid} invalid skipped, {stats.loops} loops)",
+        err=True,
+    )
+
+
+@click.command()
+@files_argument
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+def info(files: tuple[Path, ...], as_json: bool) -> None:
+    """Channels, counts, duration, rates, drops and gaps of recordings."""
+    summary = summarize(list(files))
+    if as_json:
+        click.echo(orjson.dumps(summary.as_dict()).decode())
+        return
+    console = console()
+    console.print(f"[bold]files[/]     {', '.join(summary.files)}")
+    console.print(
+        f"[bold]messages[/]  {summary.message_count}   [bold]duration[/] "
+        f"{summary.duration_s:.3f} s   [bold]drops[/] {summary.drops}   "
+        f"[bold]invalid[/] {summary.invalid}"
+    )
+    table = Table("topic", "schema", "encoding", "count", "rate Hz", "gaps", "invalid")
+    for ch in summary.channels:
+        table.add_row(
+            ch.topic,
+            ch.schema,
+            ch.message_encoding,
+            str(ch.count),
+            f"{ch.rate_hz:.1f}",
+            str(ch.gaps),
+            ch.invalid or "",
+        )
+    console.print(table)
+
+
+def message_to_json(msg: RecordedMessage) -> dict:
+    """One recorded message as a JSON-able dict; depth frames without their pixels."""
+    out: dict = {
+        "topic": msg.topic,
+        "log_time_ns": msg.log_ns,
+        "publish_time_ns": msg.publish_ns,
+        "sequence": msg.sequence,
+        "schema": msg.schema_name,
+    }
+    if msg.invalid_reason is not None:
+        out["invalid"] = msg.invalid_reason
+        out["raw_bytes"] = len(msg.data)
+        return out
+    try:
+        decoded = codec.decode(msg.wire(), key=msg.topic)
+    except SampleError as exc:
+        out["error"] = str(exc)
+        return out
+    if isinstance(decoded, tuple):
+        header, pixels = decoded
+        out["data"] = orjson.loads(orjson.dumps(header))
+        out["pixels"] = {"shape": list(pixels.shape), "dtype": str(pixels.dtype)}
+    else:
+        out["data"] = orjson.loads(orjson.dumps(decoded))
+    return out
+
+
+@click.command()
+@files_argument
+@click.option(
+    "--topics",
+    "topics",
+    multiple=True,
+    metavar="KEYEXPR",
+    help="Only keys matching this key expression (repeatable).",
+)
+@click.option("-n", "--limit", type=int, help="Print at most this many samples.")
+def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None) -> None:
+    """Decoded samples as JSON lines, merged by time."""
+    out = sys.stdout
+    for i, msg in enumerate(read_messages(files, topics=topics)):
+        if limit is not None and i >= limit:
+            break
+        out.write(orjson.dumps(message_to_json(msg)).decode() + "\n")
+
+
+@click.command()
+@click.argument("src", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Where to write the repaired recording (never overwritten).",
+)
+def recover(src: Path, output: Path) -> None:
+    """Turn a truncated recording into a valid, indexed one."""
+    report = recover_file(src, output)
+    click.echo(
+        f"recovered {report.messages} messages on {report.channels} channels into "
+        f"{output} (stopped at: {report.stopped_at})"
+    )
+
+
+COMMANDS = [record, play, info, cat, recover]

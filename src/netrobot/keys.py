@@ -1,0 +1,113 @@
+"""The one module that builds and parses netrobot key expressions.
+
+Scheme: ``netrobot/<site>/<domain>/<kind>/<entity-id>``, for example
+``netrobot/shop1/perception/track/17`` or ``netrobot/shop1/speech/utterance/phone-3``.
+Each (domain, kind) pair carries exactly one sample type, listed in :data:`KINDS`, so a
+key alone tells a subscriber which schema to expect. Liveliness tokens of running services
+live under ``netrobot/<site>/system/alive/<service>/<instance>``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from netrobot.errors import KeyExprError
+
+ROOT = "netrobot"
+DEFAULT_SITE = "shop1"
+
+# (domain, kind) -> schema name of the samples published there.
+KINDS: dict[tuple[str, str], str] = {
+    ("perception", "depth"): "netrobot.DepthFrame",
+    ("perception", "detections"): "netrobot.PersonDetections",
+    ("perception", "track"): "netrobot.PersonTrack",
+    ("speech", "utterance"): "netrobot.AsrUtterance",
+    ("speech", "cluster"): "netrobot.UtteranceClusterAssignment",
+    ("behaviour", "segment"): "netrobot.MotionSegment",
+    ("behaviour", "formation"): "netrobot.FormationState",
+    ("behaviour", "customer_action"): "netrobot.CustomerAction",
+    ("behaviour", "action"): "netrobot.RobotAction",
+    ("robot", "state"): "netrobot.RobotState",
+    ("system", "health"): "netrobot.ServiceHealth",
+    ("learning", "model"): "netrobot.ModelAnnouncement",
+}
+
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def _check_chunk(value: str, what: str) -> str:
+    if not _CHUNK.match(value):
+        raise KeyExprError(
+            f"{what} {value!r} must be a non-empty run of letters, digits, '_', '-' or '.'"
+        )
+    return value
+
+
+@dataclass(frozen=True, slots=True)
+class Key:
+    """A parsed netrobot key: ``netrobot/<site>/<domain>/<kind>/<entity>``."""
+
+    site: str
+    domain: str
+    kind: str
+    entity: str
+
+    def __str__(self) -> str:
+        return f"{ROOT}/{self.site}/{self.domain}/{self.kind}/{self.entity}"
+
+    @property
+    def schema_name(self) -> str | None:
+        """The schema carried on this key, or None for a key outside :data:`KINDS`."""
+        return KINDS.get((self.domain, self.kind))
+
+
+def key(domain: str, kind: str, entity: str | int, *, site: str = DEFAULT_SITE) -> str:
+    """Build a concrete key; ``(domain, kind)`` must be one of :data:`KINDS`."""
+    if (domain, kind) not in KINDS:
+        known = ", ".join(f"{d}/{k}" for d, k in KINDS)
+        raise KeyExprError(f"unknown key kind {domain}/{kind}; known kinds: {known}")
+    return str(
+        Key(_check_chunk(site, "site"), domain, kind, _check_chunk(str(entity), "entity id"))
+    )
+
+
+def parse(key_expr: str) -> Key:
+    """Split a concrete key into its parts; raise :class:`KeyExprError` when it is not one."""
+    parts = str(key_expr).split("/")
+    if len(parts) != 5 or parts[0] != ROOT:
+        raise KeyExprError(
+            f"{key_expr!r} is not a netrobot key: expected {ROOT}/<site>/<domain>/<kind>/<entity>"
+        )
+    return Key(*parts[1:])
+
+
+def schema_for_key(key_expr: str) -> str | None:
+    """The schema name a key carries, or None when the key is not a known netrobot key."""
+    try:
+        return parse(key_expr).schema_name
+    except KeyExprError:
+        return None
+
+
+def site_root(site: str = DEFAULT_SITE) -> str:
+    """Key expression matching everything published on one site."""
+    return f"{ROOT}/{_check_chunk(site, 'site')}/**"
+
+
+def kind_expr(domain: str, kind: str, *, site: str = DEFAULT_SITE) -> str:
+    """Key expression matching every entity of one kind, e.g. all tracks."""
+    return f"{ROOT}/{_check_chunk(site, 'site')}/{domain}/{kind}/*"
+
+
+def liveliness_key(service: str, instance: str, *, site: str = DEFAULT_SITE) -> str:
+    """Liveliness token key of one running service instance."""
+    return (
+        f"{ROOT}/{_check_chunk(site, 'site')}/system/alive/"
+        f"{_check_chunk(service, 'service')}/{_check_chunk(instance, 'instance')}"
+    )
+
+
+def liveliness_expr(site: str = "*") -> str:
+    """Key expression matching the liveliness tokens of every service on a site."""
+    return f"{ROOT}/{site}/system/alive/**"

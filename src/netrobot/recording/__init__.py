@@ -1,0 +1,1 @@
+"""MCAP recording, reading, recovery and replay of the netrobot bus."""

@@ -1,0 +1,163 @@
+"""How one bus sample maps to one MCAP message (and back), shared by writer, reader and player.
+
+Valid structured samples are stored verbatim as ``json`` messages under their bundled JSON
+Schema; depth frames as ROS 2 ``sensor_msgs/msg/Image`` CDR (Foxglove shows them), with the
+netrobot header fields kept in MCAP fields and channel metadata; anything that does not
+decode is stored raw on a channel marked ``netrobot.invalid`` so nothing is lost.
+"""
+
+from __future__ import annotations
+
+import functools
+import struct
+from dataclasses import dataclass
+
+import msgspec
+import orjson
+
+from netrobot import codec, keys, schemas
+from netrobot.errors import SampleError
+from netrobot.messages import DepthFrame
+from netrobot.recording import cdr
+
+META_ENCODING = "zenoh_encoding"
+META_INVALID = "netrobot.invalid"
+META_SOURCE = "netrobot.source"
+META_FRAMING = "netrobot.framing"
+ATTACHMENT_PREFIXED = "u32le-attachment-prefixed"
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelSpec:
+    """Everything needed to register one MCAP channel (and its schema)."""
+
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    metadata: tuple[tuple[str, str], ...]
+
+    @property
+    def ident(self) -> tuple[str, str]:
+        return self.topic, self.message_encoding
+
+
+@dataclass(frozen=True, slots=True)
+class Entry:
+    """One message ready for an MCAP writer."""
+
+    channel: ChannelSpec
+    publish_ns: int
+    sequence: int
+    data: bytes
+
+
+@functools.lru_cache(maxsize=65536)
+def _json_channel(topic: str, schema_name: str, encoding: str) -> ChannelSpec:
+    return ChannelSpec(
+        topic,
+        "json",
+        schema_name,
+        "jsonschema",
+        schemas.schema_bytes(schema_name),
+        ((META_ENCODING, encoding),),
+    )
+
+
+@functools.lru_cache(maxsize=4096)
+def _depth_channel(topic: str, source: str, encoding: str) -> ChannelSpec:
+    return ChannelSpec(
+        topic,
+        cdr.MESSAGE_ENCODING,
+        cdr.SCHEMA_NAME,
+        cdr.SCHEMA_ENCODING,
+        cdr.SCHEMA_TEXT,
+        ((META_ENCODING, encoding), (META_SOURCE, source)),
+    )
+
+
+def invalid_entry(
+    key: str, payload: bytes, encoding: str, attachment: bytes | None, receive_ns: int, reason: str
+) -> Entry:
+    """A sample that failed to decode, kept byte for byte (attachment prefixed when present)."""
+    meta = [(META_ENCODING, encoding), (META_INVALID, reason)]
+    data = payload
+    if attachment is not None:
+        meta.append((META_FRAMING, ATTACHMENT_PREFIXED))
+        data = struct.pack("<I", len(attachment)) + attachment + payload
+    mime, _ = codec.split_encoding(encoding)
+    channel = ChannelSpec(key, mime or "application/octet-stream", "", "", b"", tuple(meta))
+    return Entry(channel, receive_ns, 0, data)
+
+
+def to_entry(
+    key: str,
+    payload: bytes,
+    encoding: str,
+    attachment: bytes | None,
+    receive_ns: int,
+    *,
+    validate: bool = True,
+) -> Entry:
+    """Map one received sample to the MCAP message that records it; never raises."""
+    mime, schema_name = codec.split_encoding(encoding)
+    if schema_name is None:
+        schema_name = keys.schema_for_key(key)
+    try:
+        if schema_name == codec.DEPTH_SCHEMA:
+            return _depth_entry(key, payload, encoding, attachment)
+        if schema_name is None:
+            raise SampleError("unknown_schema", f"encoding {encoding!r} names no schema", key=key)
+        if mime != codec.JSON_ENCODING:
+            raise SampleError("bad_encoding", f"{schema_name} must be JSON, got {mime!r}", key=key)
+        if validate:
+            obj = codec.decode_json(payload, schema_name, key=key)
+        else:
+            obj = orjson.loads(payload)
+        channel = _json_channel(key, schema_name, encoding)
+        return Entry(channel, int(obj["stamp_ns"]), int(obj["seq"]) & 0xFFFFFFFF, payload)
+    except (SampleError, orjson.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        reason = exc.reason if isinstance(exc, SampleError) else "schema"
+        return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
+
+
+def _depth_entry(key: str, payload: bytes, encoding: str, attachment: bytes | None) -> Entry:
+    header, _ = codec.decode_depth(codec.Wire(payload, encoding, attachment), key=key)
+    image = cdr.Image(
+        header.stamp_ns,
+        header.frame_id,
+        header.height,
+        header.width,
+        header.encoding,
+        header.width * 2,
+        payload,
+    )
+    return Entry(
+        _depth_channel(key, header.source, encoding),
+        header.stamp_ns,
+        header.seq & 0xFFFFFFFF,
+        cdr.encode_image(image),
+    )
+
+
+def to_wire(
+    metadata: dict[str, str], message_encoding: str, publish_ns: int, sequence: int, data: bytes
+) -> codec.Wire:
+    """Invert :func:`to_entry`: the bytes, encoding and attachment to publish on replay."""
+    encoding = metadata.get(META_ENCODING, "application/octet-stream")
+    if metadata.get(META_FRAMING) == ATTACHMENT_PREFIXED:
+        (n,) = struct.unpack_from("<I", data)
+        return codec.Wire(bytes(data[4 + n :]), encoding, bytes(data[4 : 4 + n]))
+    if message_encoding == cdr.MESSAGE_ENCODING and META_INVALID not in metadata:
+        image = cdr.decode_image(data)
+        header = DepthFrame(
+            stamp_ns=image.stamp_ns,
+            frame_id=image.frame_id,
+            source=metadata.get(META_SOURCE, ""),
+            seq=sequence,
+            width=image.width,
+            height=image.height,
+        )
+        return codec.Wire(bytes(image.data), encoding, msgspec.json.encode(header))
+    return codec.Wire(bytes(data), encoding, None)

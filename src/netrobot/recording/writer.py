@@ -1,0 +1,174 @@
+"""An MCAP file set that rotates by size and duration and flushes on a schedule.
+
+Wraps :class:`mcap.writer.Writer` (the fixed start/register/add/finish sequence) with what a
+long-running recorder needs: schema and channel registration on first use in each file,
+zstd chunks closed at least every ``flush_interval_s`` so a kill -9 loses at most that much,
+and files that are never overwritten.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import socket
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+from mcap.writer import CompressionType, Writer
+
+from netrobot import __version__
+from netrobot.errors import RecordingError
+from netrobot.recording.channels import ChannelSpec, Entry
+
+PROFILE = "netrobot"
+META_NAME = "netrobot"
+
+
+@dataclass(frozen=True)
+class RotationPolicy:
+    """Start a new file when the current one reaches either bound (None = unbounded)."""
+
+    max_bytes: int | None = None
+    max_duration_s: float | None = None
+
+
+def _utc_stamp() -> str:
+    return dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+
+
+class RecordingWriter:
+    """Writes :class:`Entry` objects to ``output`` (a ``.mcap`` path or a directory)."""
+
+    def __init__(
+        self,
+        output: str | Path,
+        *,
+        site: str,
+        metadata: dict[str, str] | None = None,
+        rotation: RotationPolicy = RotationPolicy(),
+        chunk_size: int = 4 << 20,
+        compression: CompressionType = CompressionType.ZSTD,
+    ) -> None:
+        output = Path(output)
+        if output.suffix == ".mcap":
+            self._dir, self._stem = output.parent, output.stem
+        else:
+            self._dir, self._stem = output, f"netrobot_{site}_{_utc_stamp()}"
+        self._dir.mkdir(parents=True, exist_ok=True)
+        self._meta = {
+            "site": site,
+            "netrobot_version": __version__,
+            "host": socket.gethostname(),
+            **(metadata or {}),
+        }
+        self.rotation = rotation
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self.paths: list[Path] = []
+        self._stream: BinaryIO | None = None
+        self._writer: Writer | None = None
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple[str, str], int] = {}
+        self._opened_at = 0.0
+        self.messages_written = 0
+
+    @property
+    def path(self) -> Path | None:
+        """The file being written, or None before the first message."""
+        return self.paths[-1] if self._writer is not None else None
+
+    def _next_path(self) -> Path:
+        index = len(self.paths)
+        name = self._stem if index == 0 else f"{self._stem}_{index:03d}"
+        path = self._dir / f"{name}.mcap"
+        if path.exists():
+            raise RecordingError(f"{path} exists; refusing to overwrite a recording")
+        return path
+
+    def _open(self) -> Writer:
+        path = self._next_path()
+        self._stream = open(path, "wb")  # noqa: SIM115 - closed in _close()
+        writer = Writer(self._stream, chunk_size=self._chunk_size, compression=self._compression)
+        writer.start(profile=PROFILE, library=f"netrobot {__version__}")
+        writer.add_metadata(
+            META_NAME,
+            {**self._meta, "file_index": str(len(self.paths)), "opened_ns": str(time.time_ns())},
+        )
+        self.paths.append(path)
+        self._writer, self._opened_at = writer, time.monotonic()
+        self._schemas.clear()
+        self._channels.clear()
+        return writer
+
+    def _channel_id(self, writer: Writer, spec: ChannelSpec) -> int:
+        cid = self._channels.get(spec.ident)
+        if cid is not None:
+            return cid
+        schema_id = 0
+        if spec.schema_name:
+            schema_id = self._schemas.get(spec.schema_name, 0)
+            if not schema_id:
+                schema_id = writer.register_schema(
+                    spec.schema_name, spec.schema_encoding, spec.schema_data
+                )
+                self._schemas[spec.schema_name] = schema_id
+        cid = writer.register_channel(
+            spec.topic, spec.message_encoding, schema_id, dict(spec.metadata)
+        )
+        self._channels[spec.ident] = cid
+        return cid
+
+    def write(self, entry: Entry, log_ns: int) -> None:
+        """Add one message; ``log_ns`` is the receive time, ns since the Unix epoch."""
+        writer = self._writer or self._open()
+        writer.add_message(
+            self._channel_id(writer, entry.channel),
+            log_ns,
+            entry.data,
+            entry.publish_ns,
+            entry.sequence,
+        )
+        self.messages_written += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record in the current file (drop reports, gap marks)."""
+        (self._writer or self._open()).add_metadata(name, data)
+
+    def flush(self) -> None:
+        """Close the open chunk and push it to the OS, so it survives a crash of this process."""
+        if self._writer is not None and self._stream is not None:
+            self._writer.flush()
+            self._stream.flush()
+
+    def maybe_rotate(self) -> bool:
+        """Finish the current file and let the next write open a new one, when a bound is hit."""
+        if self._writer is None or self._stream is None:
+            return False
+        too_big = (
+            self.rotation.max_bytes is not None and self._stream.tell() >= self.rotation.max_bytes
+        )
+        too_old = (
+            self.rotation.max_duration_s is not None
+            and time.monotonic() - self._opened_at >= self.rotation.max_duration_s
+        )
+        if too_big or too_old:
+            self._close()
+            return True
+        return False
+
+    def _close(self) -> None:
+        if self._writer is not None and self._stream is not None:
+            self._writer.finish()
+            self._stream.close()
+        self._writer, self._stream = None, None
+
+    def close(self) -> None:
+        """Finish the file: summary, indexes and footer, so every reader can seek in it."""
+        self._close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
