@@ -8,6 +8,7 @@ import threading
 import time
 
 import click
+import msgspec
 import orjson
 import zenoh
 from rich.table import Table
@@ -68,9 +69,9 @@ def echo(
         try:
             decoded = codec.decode(raw.wire, key=raw.key)
             if isinstance(decoded, tuple):
-                out["data"] = orjson.loads(orjson.dumps(decoded[0]))
+                out["data"] = msgspec.to_builtins(decoded[0])
             else:
-                out["data"] = orjson.loads(orjson.dumps(decoded))
+                out["data"] = msgspec.to_builtins(decoded)
         except SampleError as exc:
             out["error"] = str(exc)
         with lock:

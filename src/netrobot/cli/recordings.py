@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import click
+import msgspec
 import orjson
 from rich.table import Table
 
@@ -161,9 +162,9 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
     if as_json:
         click.echo(orjson.dumps(summary.as_dict()).decode())
         return
-    console = console()
-    console.print(f"[bold]files[/]     {', '.join(summary.files)}")
-    console.print(
+    out = console()
+    out.print(f"[bold]files[/]     {', '.join(summary.files)}")
+    out.print(
         f"[bold]messages[/]  {summary.message_count}   [bold]duration[/] "
         f"{summary.duration_s:.3f} s   [bold]drops[/] {summary.drops}   "
         f"[bold]invalid[/] {summary.invalid}"
@@ -179,7 +180,7 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
             str(ch.gaps),
             ch.invalid or "",
         )
-    console.print(table)
+    out.print(table)
 
 
 def message_to_json(msg: RecordedMessage) -> dict:
@@ -202,10 +203,10 @@ def message_to_json(msg: RecordedMessage) -> dict:
         return out
     if isinstance(decoded, tuple):
         header, pixels = decoded
-        out["data"] = orjson.loads(orjson.dumps(header))
+        out["data"] = msgspec.to_builtins(header)
         out["pixels"] = {"shape": list(pixels.shape), "dtype": str(pixels.dtype)}
     else:
-        out["data"] = orjson.loads(orjson.dumps(decoded))
+        out["data"] = msgspec.to_builtins(decoded)
     return out
 
 
