@@ -39,8 +39,8 @@ class ChannelSpec:
     metadata: tuple[tuple[str, str], ...]
 
     @property
-    def ident(self) -> tuple[str, str]:
-        return self.topic, self.message_encoding
+    def ident(self) -> tuple[str, str, tuple[tuple[str, str], ...]]:
+        return self.topic, self.message_encoding, self.metadata
 
 
 @dataclass(frozen=True, slots=True)

@@ -69,7 +69,7 @@ class RecordingWriter:
         self._stream: BinaryIO | None = None
         self._writer: Writer | None = None
         self._schemas: dict[str, int] = {}
-        self._channels: dict[tuple[str, str], int] = {}
+        self._channels: dict[tuple, int] = {}
         self._opened_at = 0.0
         self.messages_written = 0
 

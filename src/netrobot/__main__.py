@@ -1,0 +1,5 @@
+"""``python -m netrobot`` runs the command line."""
+
+from netrobot.cli import main
+
+main()

@@ -1,0 +1,128 @@
+"""One valid example of every sample type, for round-trip and schema tests."""
+
+from __future__ import annotations
+
+from netrobot import messages as m
+
+HEADER = {"stamp_ns": 1_700_000_000_000_000_000, "frame_id": "world", "source": "test-1", "seq": 7}
+SHELF = m.Location(name="sony", x=1.0, y=2.5)
+
+EXAMPLES: dict[str, m.Sample] = {
+    s.schema_name: s
+    for s in [
+        m.DepthFrame(**HEADER, width=512, height=424),
+        m.PersonDetections(
+            **HEADER,
+            sensor_id="kinect-1",
+            detections=[
+                m.PersonDetection(
+                    x=1.0,
+                    y=2.0,
+                    head_height_m=1.7,
+                    covariance=[0.01, 0, 0, 0.01],
+                    score=0.9,
+                    orientation_rad=0.3,
+                )
+            ],
+        ),
+        m.PersonTrack(
+            **HEADER,
+            track_id=17,
+            x=1.0,
+            y=2.0,
+            vx=0.5,
+            vy=0.0,
+            speed=0.5,
+            motion_angle_rad=0.0,
+            height_m=1.72,
+            state="confirmed",
+            role="customer",
+        ),
+        m.AsrUtterance(
+            **HEADER,
+            utterance_id="u-1",
+            device_id="phone-3",
+            speaker_role="customer",
+            tap_start_ns=1,
+            tap_end_ns=2,
+            text="how much is this",
+            confidence=0.8,
+            language="en-US",
+            alternatives=["how much is it"],
+            track_id=17,
+        ),
+        m.MotionSegment(
+            **HEADER,
+            segment_id="s-1",
+            track_id=17,
+            role="customer",
+            motion="stopped",
+            event="start",
+            start_ns=1,
+            x=1.0,
+            y=2.0,
+            stop_location="sony",
+        ),
+        m.FormationState(
+            **HEADER,
+            formation_id="f-1",
+            kind="present_object",
+            participants=[17, 3],
+            since_ns=1,
+            target=SHELF,
+        ),
+        m.UtteranceClusterAssignment(
+            **HEADER,
+            utterance_id="u-1",
+            cluster_id=4,
+            typical_utterance="this one has 20x zoom",
+            is_junk=False,
+            model_version="v1",
+        ),
+        m.CustomerAction(
+            **HEADER,
+            action_id="a-1",
+            interaction_id="i-1",
+            customer_track_id=17,
+            trigger="speech",
+            formation="present_object",
+            speech_text="how much is this",
+            location=SHELF,
+        ),
+        m.RobotAction(
+            **HEADER,
+            action_id="r-1",
+            robot_id="robot-1",
+            target_formation="present_object",
+            target_location=SHELF,
+            model_version="v1",
+            speech_text="It is 300 dollars.",
+            speech_cluster_id=4,
+            in_reply_to="a-1",
+            confidence=0.7,
+        ),
+        m.RobotState(
+            **HEADER, robot_id="robot-1", x=0.0, y=0.0, theta_rad=1.0, speaking=False, moving=True
+        ),
+        m.ServiceHealth(
+            **HEADER,
+            service="recorder",
+            instance="recorder-1",
+            host="h",
+            pid=1,
+            uptime_s=3.0,
+            status="ok",
+            counters={"received": 3},
+            rates={"received": 1.0},
+        ),
+        m.ModelAnnouncement(
+            **HEADER,
+            model_name="predictor",
+            version="v1",
+            created_ns=1,
+            uri="file:///tmp/model",
+            trained_on=["a.mcap"],
+            metrics={"acc": 0.6},
+        ),
+    ]
+}
