@@ -162,3 +162,31 @@ def test_services_announce_liveliness_and_health(zenoh_peers, tmp_path):
     wait_until(lambda: live_services(observer, SITE) == [], what="token gone after stop")
     assert health[0].service == "recorder" and health[0].instance == "rec-live"
     assert "received" in health[-1].counters or health[-1].counters == {}
+
+
+def test_queue_overflow_drops_are_counted_reported_and_written(zenoh_peers, tmp_path):
+    recorder_peer, publisher_peer = zenoh_peers(2)
+    config = RecorderConfig(
+        output=tmp_path / "drops.mcap", key_exprs=(keys.site_root(SITE),), max_queue=4
+    )
+    recorder = Recorder(recorder_peer, config, site=SITE)
+    with recorder:
+        wait_until(lambda: recorder._subscribers, what="subscription")
+        pub = SamplePublisher(
+            publisher_peer,
+            keys.key("robot", "state", "r", site=SITE),
+            m.RobotState.schema_name,
+            source="r",
+        )
+        for _ in range(3000):
+            pub.put(EXAMPLES["netrobot.RobotState"])
+        wait_until(lambda: recorder.counters["received"] + recorder.counters["dropped"] >= 3000)
+        status, message = recorder.status()
+    dropped = recorder.counters["dropped"]
+    assert dropped > 0 and status == "degraded" and str(dropped) in message
+    from netrobot.recording.summary import summarize
+
+    summary = summarize(recorder.writer.paths)
+    assert summary.drops == dropped
+    recorded = sum(c.count for c in summary.channels if c.topic.endswith("/robot/state/r"))
+    assert recorded + dropped == 3000

@@ -32,7 +32,7 @@ def test_every_kind_names_a_sample_type():
     ],
 )
 def test_bad_keys_are_refused_with_a_reason(bad):
-    with pytest.raises(KeyExprError, match="unknown key kind|entity id"):
+    with pytest.raises(KeyExprError, match=r"unknown key kind|entity id"):
         keys.key(*bad)
 
 

@@ -62,7 +62,7 @@ def _iter_file(path: Path, start_ns: int | None, end_ns: int | None) -> Iterator
         with open(path, "rb") as stream:
             reader = make_reader(stream)
             for schema, channel, message in reader.iter_messages(
-                start_time=start_ns, end_time=end_ns, log_time_order=True
+                starting_at=start_ns, ending_before=end_ns, log_time_order=True
             ):
                 yield RecordedMessage(
                     channel.topic,

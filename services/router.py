@@ -1,0 +1,6 @@
+"""Site router: the Zenoh router every shop machine connects to (same as ``netrobot router``)."""
+
+from netrobot.cli.live import router
+
+if __name__ == "__main__":
+    router(prog_name="router")
