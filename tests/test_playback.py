@@ -4,9 +4,9 @@ import time
 
 from samples import EXAMPLES
 
-from netrobot import codec, keys
+from netrobot import codec
 from netrobot.recording.channels import to_entry
-from netrobot.recording.player import Pacer, PlayOptions, Player
+from netrobot.recording.player import Pacer, Player, PlayOptions
 from netrobot.recording.writer import RecordingWriter
 
 T0 = 1_800_000_000 * 10**9
