@@ -6,7 +6,10 @@ recorder's loopback listen endpoint (multicast off) and publishes pre-encoded ~1
 ``CongestionControl.BLOCK``. The recorder (:class:`netrobot.recording.recorder.Recorder`)
 runs in this process. Measured: ``samples_per_s`` = benchmark samples recorded / time from
 the first to the last receive (their MCAP log times), ``drops`` = ``counters["dropped"]``,
-and the MCAP summary message count is checked against ``counters["recorded"]``.
+and the MCAP summary message count is checked against ``counters["recorded"]`` (which
+includes the recorder's own health samples). ``samples_per_s_until_drained`` divides by the
+time until the writer thread caught up instead, so a backlog left in the queue at the end
+does not flatter the number; ``queue_peak`` shows how close the queue came to its bound.
 
 The baseline, ``bare_writer_samples_per_s``, feeds the same pre-encoded payloads straight
 into a bare ``mcap.writer.Writer`` (zstd, 4 MiB chunks, exactly as ``RecordingWriter``) in a
@@ -287,34 +290,48 @@ def publisher_result(proc: subprocess.Popen, timeout: float) -> dict[str, Any]:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def monitor(rec: Recorder, proc: subprocess.Popen, label: str, every: float = 2.0) -> int:
-    """Progress lines until the publisher process exits; returns the peak queue length."""
-    start = time.monotonic()
-    next_report = start + every
-    peak = 0
-    while proc.poll() is None:
-        time.sleep(0.05)
-        peak = max(peak, len(rec._queue))
-        if time.monotonic() >= next_report:
-            c = rec.counters.snapshot()
-            log(
-                f"{label} t={time.monotonic() - start:5.1f}s received={c.get('received', 0)} "
-                f"recorded={c.get('recorded', 0)} dropped={c.get('dropped', 0)} "
-                f"queue={len(rec._queue)}"
-            )
-            next_report += every
-    return peak
+class Monitor:
+    """Polls the recorder's counters: progress lines, peak queue, time of the last bulk write."""
 
+    def __init__(self, rec: Recorder, label: str, every: float = 2.0) -> None:
+        self.rec, self.label, self.every = rec, label, every
+        self.queue_peak = 0
+        self.last_bulk_write_ns = 0  # last poll that saw more than a few new records
+        self._recorded = 0
 
-def wait_drained(rec: Recorder, timeout: float) -> float:
-    """Wait until the writer thread has written everything queued; returns time.time_ns()."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if rec.counters["recorded"] >= rec.counters["received"] and not rec._queue:
-            return time.time_ns()
-        time.sleep(0.005)
-    log("warning: recorder queue did not drain in time")
-    return time.time_ns()
+    def _poll(self) -> None:
+        self.queue_peak = max(self.queue_peak, len(self.rec._queue))
+        recorded = self.rec.counters["recorded"]
+        if recorded - self._recorded > 5:  # health samples trickle in at 1/s
+            self.last_bulk_write_ns = time.time_ns()
+        self._recorded = recorded
+
+    def until_exit(self, proc: subprocess.Popen) -> None:
+        """Progress lines until the publisher process exits."""
+        start = time.monotonic()
+        next_report = start + self.every
+        while proc.poll() is None:
+            time.sleep(0.02)
+            self._poll()
+            if time.monotonic() >= next_report:
+                c = self.rec.counters.snapshot()
+                log(
+                    f"{self.label} t={time.monotonic() - start:5.1f}s "
+                    f"received={c.get('received', 0)} recorded={c.get('recorded', 0)} "
+                    f"dropped={c.get('dropped', 0)} queue={len(self.rec._queue)}"
+                )
+                next_report += self.every
+
+    def until_drained(self, timeout: float) -> None:
+        """Wait until the writer thread has written everything queued."""
+        deadline = time.monotonic() + timeout
+        rec = self.rec
+        while time.monotonic() < deadline:
+            self._poll()
+            if rec.counters["recorded"] >= rec.counters["received"] and not rec._queue:
+                return
+            time.sleep(0.02)
+        log("warning: recorder queue did not drain in time")
 
 
 def analyse(path: Path, prefix: str) -> dict[str, Any]:
@@ -369,11 +386,12 @@ def record_run(
     config = RecorderConfig(output=out_dir, key_exprs=("netrobot/bench/**",))
     with open_session(settings) as session:
         rec = Recorder(session, config, site=SITE)
+        mon = Monitor(rec, label)
         with rec, publisher_process(role, endpoint, extra) as proc:
-            peak = monitor(rec, proc, label)
+            mon.until_exit(proc)
             pub = publisher_result(proc, timeout=30)
             log(f"{label} publisher: {pub}")
-            drained_ns = wait_drained(rec, timeout)
+            mon.until_drained(timeout)
             counters_before_stop = rec.counters.snapshot()
             stop_start = time.monotonic()
         stop_s = time.monotonic() - stop_start
@@ -387,9 +405,9 @@ def record_run(
         "publisher": pub,
         "counters": counters,
         "counters_at_drain": counters_before_stop,
-        "drained_ns": drained_ns,
+        "drained_ns": max(mon.last_bulk_write_ns, info["last_ns"]),
         "stop_s": stop_s,
-        "queue_peak": peak,
+        "queue_peak": mon.queue_peak,
         "file": info,
     }
 

@@ -38,6 +38,8 @@ def _publish_mixed(session, n: int = 50) -> int:
         m.DepthFrame.schema_name,
         source="k1",
     )
+    for pub in [*tracks, phone, depth]:
+        assert pub.wait_for_subscribers()
     rng = np.random.default_rng(0)
     count = 0
     for i in range(n):
@@ -121,11 +123,18 @@ def test_malformed_samples_are_recorded_raw_counted_and_crash_nothing(zenoh_peer
     with recorder:
         wait_until(lambda: recorder._subscribers, what="subscription")
         key = keys.key("perception", "track", 9, site=SITE)
+        good = SamplePublisher(publisher_peer, key, m.PersonTrack.schema_name, source="t")
+        assert good.wait_for_subscribers()
+        wait_until(lambda: len(list(consumer_peer.info.peers_zid())) == 2, what="mesh")
         for payload, encoding, _ in bad:
             publisher_peer.put(key, payload, encoding=encoding)
-        good = SamplePublisher(publisher_peer, key, m.PersonTrack.schema_name, source="t")
         good.put(EXAMPLES["netrobot.PersonTrack"])
-        wait_until(lambda: recorder.counters["recorded"] >= len(bad) + 1, what="recording")
+
+        def all_invalid_counted() -> bool:
+            counts = recorder.counters.snapshot()
+            return sum(v for k, v in counts.items() if k.startswith("invalid.")) == len(bad)
+
+        wait_until(all_invalid_counted, what="every bad sample counted")
         wait_until(lambda: len(decoded) == 1, what="consumer")
         counts = recorder.counters.snapshot()
         assert recorder.status()[0] == "ok"
@@ -178,6 +187,7 @@ def test_queue_overflow_drops_are_counted_reported_and_written(zenoh_peers, tmp_
             m.RobotState.schema_name,
             source="r",
         )
+        assert pub.wait_for_subscribers()
         for _ in range(3000):
             pub.put(EXAMPLES["netrobot.RobotState"])
         wait_until(lambda: recorder.counters["received"] + recorder.counters["dropped"] >= 3000)
@@ -190,3 +200,40 @@ def test_queue_overflow_drops_are_counted_reported_and_written(zenoh_peers, tmp_
     assert summary.drops == dropped
     recorded = sum(c.count for c in summary.channels if c.topic.endswith("/robot/state/r"))
     assert recorded + dropped == 3000
+
+
+def test_stop_while_samples_arrive_loses_nothing(zenoh_peers, tmp_path):
+    """Every sample counted as received is in the file, even when stop() races arrivals."""
+    import threading
+
+    recorder_peer, publisher_peer = zenoh_peers(2)
+    recorder = Recorder(
+        recorder_peer,
+        RecorderConfig(output=tmp_path / "race.mcap", key_exprs=(keys.site_root(SITE),)),
+        site=SITE,
+    )
+    recorder.start()
+    wait_until(lambda: recorder._subscribers, what="subscription")
+    pub = SamplePublisher(
+        publisher_peer,
+        keys.key("robot", "state", "r", site=SITE),
+        m.RobotState.schema_name,
+        source="r",
+    )
+    assert pub.wait_for_subscribers()
+    stop = threading.Event()
+
+    def flood():
+        while not stop.is_set():
+            pub.put(EXAMPLES["netrobot.RobotState"])
+
+    thread = threading.Thread(target=flood)
+    thread.start()
+    wait_until(lambda: recorder.counters["received"] > 2000, what="traffic")
+    recorder.stop()
+    stop.set()
+    thread.join()
+    in_file = sum(
+        1 for msg in read_messages(recorder.writer.paths) if msg.topic.endswith("/robot/state/r")
+    )
+    assert in_file == recorder.counters["received"] == recorder.counters["recorded"]

@@ -106,6 +106,7 @@ def test_sigterm_finishes_an_indexed_file(tmp_path):
             "netrobot.RobotState",
             source="robot-1",
         )
+        assert pub.wait_for_subscribers(20)
         for _ in range(100):
             pub.put(EXAMPLES["netrobot.RobotState"])
         time.sleep(0.5)

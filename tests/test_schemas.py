@@ -4,6 +4,7 @@ import json
 
 import jsonschema
 import msgspec
+import orjson
 import pytest
 from samples import EXAMPLES
 
@@ -36,12 +37,13 @@ def test_every_type_and_key_kind_has_a_schema_file():
 
 
 def _normalise(prop: dict) -> object:
-    """Compare only what both sides express: types, enums, nullability, item and ref shapes."""
+    """What both sides express: types, enums, bounds, nullability, item and ref shapes."""
     if "anyOf" in prop:
         return sorted((_normalise(p) for p in prop["anyOf"]), key=repr)
     if "$ref" in prop:
         return ("ref", prop["$ref"].split("/")[-1])
-    out = {k: prop[k] for k in ("type", "enum") if k in prop}
+    bounds = ("minimum", "maximum", "minLength", "maxLength", "minItems", "maxItems")
+    out = {k: prop[k] for k in ("type", "enum", *bounds) if k in prop}
     if "enum" in out:
         out["enum"] = sorted(out["enum"])
     if "items" in prop:
@@ -70,21 +72,42 @@ def test_python_types_match_schema_files(name):
 
 
 @pytest.mark.parametrize("name", sorted(SAMPLE_TYPES))
-def test_fast_validator_agrees_with_reference_2020_12_validator(name):
+def test_our_validation_agrees_with_a_reference_2020_12_validator(name):
     example = msgspec.to_builtins(EXAMPLES[name])
     reference = jsonschema.Draft202012Validator(schemas.raw_schema(name), registry=_registry())
     reference.validate(example)
-    schemas.validate(name, example)
+    codec.decode_json(orjson.dumps(example), name)
     broken = [
         {**example, "unexpected": 1},
         {k: v for k, v in example.items() if k != "seq"},
         {**example, "seq": -1},
         {**example, "stamp_ns": "soon"},
+        {**example, "source": ""},
+    ]
+    broken += [
+        _violate(example, field, prop)
+        for field, prop in schemas.bundled_schema(name)["properties"].items()
+        if _bounded(prop)
     ]
     for bad in broken:
-        assert not reference.is_valid(bad)
+        assert not reference.is_valid(bad), bad
         with pytest.raises(SampleError, match="schema"):
-            schemas.validate(name, bad)
+            codec.decode_json(orjson.dumps(bad), name)
+
+
+def _bounded(prop: dict) -> dict:
+    alts = prop.get("anyOf", [prop])
+    return next((a for a in alts if {"minimum", "maximum", "minItems"} & set(a)), {})
+
+
+def _violate(example: dict, field: str, prop: dict) -> dict:
+    """The example with one field just outside its declared bound."""
+    bound = _bounded(prop)
+    if "maximum" in bound:
+        return {**example, field: bound["maximum"] + 1}
+    if "minimum" in bound:
+        return {**example, field: bound["minimum"] - 1}
+    return {**example, field: [0.0] * (bound["minItems"] - 1)}
 
 
 def test_bundled_schema_is_self_contained():

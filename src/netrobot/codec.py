@@ -8,15 +8,14 @@ work happens on either side.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import msgspec
 import numpy as np
-import orjson
 
-from netrobot import schemas
 from netrobot.errors import SampleError
 from netrobot.messages import SAMPLE_TYPES, DepthFrame, Sample
 
@@ -51,14 +50,24 @@ def split_encoding(encoding: str) -> tuple[str, str | None]:
 _encoder = msgspec.json.Encoder()
 
 
+@functools.cache
+def _decoder(schema_name: str) -> msgspec.json.Decoder:
+    # msgspec checks types, required and unknown fields, enums and the numeric and length
+    # bounds declared in netrobot.messages; tests/test_schemas.py proves these are exactly
+    # the constraints of the JSON Schema files, and that both accept and reject alike.
+    try:
+        return msgspec.json.Decoder(SAMPLE_TYPES[schema_name])
+    except KeyError:
+        raise SampleError("unknown_schema", f"no schema named {schema_name!r}") from None
+
+
 def encode(sample: Sample) -> Wire:
     """Serialise and validate a structured sample; NaN or infinity is refused, not nulled."""
     if isinstance(sample, DepthFrame):
         raise SampleError("bad_encoding", "depth frames carry pixels: use encode_depth()")
     payload = _encoder.encode(sample)
-    obj = orjson.loads(payload)
     _check_finite(sample, type(sample).__name__)
-    schemas.validate(sample.schema_name, obj)
+    decode_json(payload, sample.schema_name)
     return Wire(payload, encoding_for(sample.schema_name))
 
 
@@ -87,23 +96,24 @@ def encode_depth(header: DepthFrame, pixels: np.ndarray) -> Wire:
             f"got {pixels.dtype} {pixels.shape}",
         )
     attachment = _encoder.encode(header)
-    schemas.validate(DEPTH_SCHEMA, orjson.loads(attachment))
+    _check_finite(header, "DepthFrame")
+    decode_json(attachment, DEPTH_SCHEMA)
     data = pixels.astype("<u2", copy=False)
     return Wire(np.ascontiguousarray(data).tobytes(), encoding_for(DEPTH_SCHEMA), attachment)
 
 
-def decode_json(payload: bytes, schema_name: str, *, key: str | None = None) -> dict[str, Any]:
-    """Parse and validate a structured payload into a plain dict (the recorder's fast path)."""
+def decode_json(payload: bytes, schema_name: str, *, key: str | None = None) -> Sample:
+    """Parse and validate a structured payload into its typed struct (the recorder's path)."""
     if len(payload) > MAX_JSON_BYTES:
         raise SampleError(
             "oversized", f"{len(payload)} bytes exceeds the {MAX_JSON_BYTES}-byte limit", key=key
         )
     try:
-        obj = orjson.loads(payload)
-    except orjson.JSONDecodeError as exc:
+        return _decoder(schema_name).decode(payload)
+    except msgspec.ValidationError as exc:
+        raise SampleError("schema", f"{schema_name}: {exc}", key=key) from None
+    except msgspec.DecodeError as exc:
         raise SampleError("bad_json", str(exc), key=key) from None
-    schemas.validate(schema_name, obj, key=key)
-    return obj
 
 
 def decode(wire: Wire, *, key: str | None = None) -> Sample | tuple[DepthFrame, np.ndarray]:
@@ -119,16 +129,15 @@ def decode(wire: Wire, *, key: str | None = None) -> Sample | tuple[DepthFrame, 
         raise SampleError(
             "bad_encoding", f"{schema_name} must be {JSON_ENCODING}, got {mime}", key=key
         )
-    obj = decode_json(wire.payload, schema_name, key=key)
-    return msgspec.convert(obj, SAMPLE_TYPES[schema_name])
+    return decode_json(wire.payload, schema_name, key=key)
 
 
 def decode_depth(wire: Wire, *, key: str | None = None) -> tuple[DepthFrame, np.ndarray]:
     """Depth header from the attachment and a zero-copy (height, width) uint16 pixel view."""
     if wire.attachment is None:
         raise SampleError("schema", "depth frame without its header attachment", key=key)
-    obj = decode_json(wire.attachment, DEPTH_SCHEMA, key=key)
-    header = msgspec.convert(obj, DepthFrame)
+    header = decode_json(wire.attachment, DEPTH_SCHEMA, key=key)
+    assert isinstance(header, DepthFrame)
     expected = header.width * header.height * 2
     if len(wire.payload) != expected:
         raise SampleError(

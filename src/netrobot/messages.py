@@ -7,9 +7,17 @@ encode/decode, and ``tests/test_schemas.py`` fails when the two drift apart. Uni
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 import msgspec
+
+# Constraints shared with the JSON Schemas (msgspec enforces them when decoding).
+NonNegInt = Annotated[int, msgspec.Meta(ge=0)]
+NonNegFloat = Annotated[float, msgspec.Meta(ge=0)]
+Name = Annotated[str, msgspec.Meta(min_length=1)]
+Unit = Annotated[float, msgspec.Meta(ge=0, le=1)]
+Pixels = Annotated[int, msgspec.Meta(ge=1, le=4096)]
+Covariance = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
 
 Role = Literal["customer", "shopkeeper", "robot", "unknown"]
 FormationKind = Literal["none", "present_object", "face_to_face", "waiting"]
@@ -19,10 +27,10 @@ class Sample(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     """Header shared by every sample: when, in which frame, from whom, in which order."""
 
     schema_name: ClassVar[str] = ""
-    stamp_ns: int
-    frame_id: str
-    source: str
-    seq: int
+    stamp_ns: NonNegInt
+    frame_id: Name
+    source: Name
+    seq: NonNegInt
 
 
 class Location(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -37,8 +45,8 @@ class DepthFrame(Sample, frozen=True):
     """Metadata of one depth image; the pixels travel beside it as raw bytes."""
 
     schema_name: ClassVar[str] = "netrobot.DepthFrame"
-    width: int
-    height: int
+    width: Pixels
+    height: Pixels
     encoding: Literal["16UC1"] = "16UC1"
     depth_unit_m: float = 0.001
 
@@ -49,8 +57,8 @@ class PersonDetection(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_
     x: float
     y: float
     head_height_m: float
-    covariance: list[float]
-    score: float
+    covariance: Covariance
+    score: Unit
     orientation_rad: float | None = None
 
 
@@ -71,7 +79,7 @@ class PersonTrack(Sample, frozen=True):
     y: float
     vx: float
     vy: float
-    speed: float
+    speed: NonNegFloat
     motion_angle_rad: float
     height_m: float
     state: Literal["tentative", "confirmed", "lost"]
@@ -89,7 +97,7 @@ class AsrUtterance(Sample, frozen=True):
     tap_start_ns: int
     tap_end_ns: int
     text: str
-    confidence: float
+    confidence: Unit
     language: str
     alternatives: list[str] = []
     received_ns: int | None = None
@@ -160,7 +168,7 @@ class RobotAction(Sample, frozen=True):
     speech_text: str | None = None
     speech_cluster_id: int | None = None
     in_reply_to: str | None = None
-    confidence: float | None = None
+    confidence: Unit | None = None
 
 
 class RobotState(Sample, frozen=True):
@@ -184,8 +192,8 @@ class ServiceHealth(Sample, frozen=True):
     service: str
     instance: str
     host: str
-    pid: int
-    uptime_s: float
+    pid: NonNegInt
+    uptime_s: NonNegFloat
     status: Literal["ok", "degraded", "error"]
     counters: dict[str, int]
     rates: dict[str, float] = {}

@@ -1,8 +1,9 @@
 """Load the JSON Schemas in ``schemas/`` and validate samples against them.
 
-The files are draft 2020-12 and share ``header.schema.json`` through ``allOf``. For fast
-validation (fastjsonschema) and for MCAP schema records (which must be self-contained) each
-schema is *bundled*: header properties merged in, so one document describes one sample.
+The files are draft 2020-12 and share ``header.schema.json`` through ``allOf``. For MCAP
+schema records (which must be self-contained) each schema is *bundled*: header properties
+merged in, so one document describes one sample. Validation itself runs on the mirrored
+types (:mod:`netrobot.codec`), which tests prove equivalent to these files.
 """
 
 from __future__ import annotations
@@ -10,11 +11,9 @@ from __future__ import annotations
 import copy
 import functools
 import importlib.resources
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import fastjsonschema
 import orjson
 
 from netrobot.errors import SampleError
@@ -73,19 +72,3 @@ def bundled_schema(name: str) -> dict[str, Any]:
 def schema_bytes(name: str) -> bytes:
     """Bundled schema as JSON bytes, as stored in MCAP schema records."""
     return orjson.dumps(bundled_schema(name), option=orjson.OPT_SORT_KEYS)
-
-
-@functools.cache
-def _validator(name: str) -> Callable[[Any], Any]:
-    # fastjsonschema implements draft-07; bundled schemas only use keywords whose meaning
-    # is the same in draft-07 and 2020-12 (tests/test_schemas.py checks both agree).
-    doc = {k: v for k, v in bundled_schema(name).items() if k != "$schema"}
-    return fastjsonschema.compile(doc)
-
-
-def validate(name: str, obj: Any, *, key: str | None = None) -> None:
-    """Raise :class:`SampleError` (reason ``schema``) when ``obj`` does not match ``name``."""
-    try:
-        _validator(name)(obj)
-    except fastjsonschema.JsonSchemaValueException as exc:
-        raise SampleError("schema", f"{name}: {exc.message}", key=key) from None

@@ -25,22 +25,34 @@ log = logging.getLogger(__name__)
 
 
 class Counters:
-    """Thread-safe event counters, published in service health."""
+    """Thread-safe event counters, published in service health.
+
+    A hot path that already holds a lock of its own can keep a plain integer and expose it
+    with :meth:`track` instead of paying for :meth:`incr` per event.
+    """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
+        self._tracked: dict[str, Callable[[], int]] = {}
 
     def incr(self, name: str, n: int = 1) -> None:
         with self._lock:
             self._counts[name] += n
 
+    def track(self, name: str, read: Callable[[], int]) -> None:
+        """Report ``read()`` as counter ``name``."""
+        self._tracked[name] = read
+
     def __getitem__(self, name: str) -> int:
-        return self._counts[name]
+        read = self._tracked.get(name)
+        return read() if read is not None else self._counts[name]
 
     def snapshot(self) -> dict[str, int]:
         with self._lock:
-            return dict(self._counts)
+            counts = dict(self._counts)
+        counts.update({name: read() for name, read in self._tracked.items()})
+        return counts
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,6 +137,21 @@ class SamplePublisher:
     def put_wire(self, wire: codec.Wire) -> None:
         """Publish already-encoded bytes unchanged (replay): no validation, no stamping."""
         self._pub.put(wire.payload, encoding=wire.encoding, attachment=wire.attachment)
+
+    @property
+    def has_subscribers(self) -> bool:
+        """Whether any subscriber on the network matches this key right now."""
+        status = self._pub.matching_status
+        return bool(getattr(status, "matching", status))
+
+    def wait_for_subscribers(self, timeout: float = 5.0) -> bool:
+        """Block until a subscriber matches (samples before that reach no one)."""
+        deadline = time.monotonic() + timeout
+        while not self.has_subscribers:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.005)
+        return True
 
     def undeclare(self) -> None:
         self._pub.undeclare()

@@ -57,7 +57,8 @@ def run_demo(output: Path, duration_s: float) -> list[Path]:
                 AsrUtterance.schema_name,
                 source="asr-demo",
             )
-            time.sleep(0.2)  # let the recorder's subscription reach the publishers
+            for pub in (depth, track, phone):
+                pub.wait_for_subscribers()
             start = time.monotonic()
             frames = int(duration_s * 30)
             for i in tqdm(range(frames), desc="publishing", unit="frame"):

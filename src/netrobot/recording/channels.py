@@ -13,7 +13,6 @@ import struct
 from dataclasses import dataclass
 
 import msgspec
-import orjson
 
 from netrobot import codec, keys, schemas
 from netrobot.errors import SampleError
@@ -37,10 +36,26 @@ class ChannelSpec:
     schema_encoding: str
     schema_data: bytes
     metadata: tuple[tuple[str, str], ...]
+    invalid: str | None = None
+    """Why samples on this channel did not decode (None for valid channels)."""
 
     @property
     def ident(self) -> tuple[str, str, tuple[tuple[str, str], ...]]:
         return self.topic, self.message_encoding, self.metadata
+
+
+class _Header(msgspec.Struct):
+    """Only the header fields: what an unvalidated recording still needs from a sample."""
+
+    stamp_ns: int
+    seq: int
+
+
+_header_decoder = msgspec.json.Decoder(_Header)
+_MAX_ROUTES = 65536
+_json_routes: dict[tuple[str, str], tuple[ChannelSpec, str]] = {}
+"""(key, encoding) -> (channel, schema) of JSON samples that decoded once: skips re-parsing
+the encoding string and key for every sample."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,7 +102,9 @@ def invalid_entry(
         meta.append((META_FRAMING, ATTACHMENT_PREFIXED))
         data = struct.pack("<I", len(attachment)) + attachment + payload
     mime, _ = codec.split_encoding(encoding)
-    channel = ChannelSpec(key, mime or "application/octet-stream", "", "", b"", tuple(meta))
+    channel = ChannelSpec(
+        key, mime or "application/octet-stream", "", "", b"", tuple(meta), invalid=reason
+    )
     return Entry(channel, receive_ns, 0, data)
 
 
@@ -101,6 +118,18 @@ def to_entry(
     validate: bool = True,
 ) -> Entry:
     """Map one received sample to the MCAP message that records it; never raises."""
+    route = _json_routes.get((key, encoding))
+    if route is not None:  # the hot path: a JSON key already seen with this encoding
+        channel, schema_name = route
+        try:
+            if validate:
+                sample = codec.decode_json(payload, schema_name, key=key)
+            else:
+                sample = _header_decoder.decode(payload)
+            return Entry(channel, sample.stamp_ns, sample.seq & 0xFFFFFFFF, payload)
+        except (SampleError, msgspec.DecodeError) as exc:
+            reason = exc.reason if isinstance(exc, SampleError) else "schema"
+            return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
     mime, schema_name = codec.split_encoding(encoding)
     if schema_name is None:
         schema_name = keys.schema_for_key(key)
@@ -112,12 +141,16 @@ def to_entry(
         if mime != codec.JSON_ENCODING:
             raise SampleError("bad_encoding", f"{schema_name} must be JSON, got {mime!r}", key=key)
         if validate:
-            obj = codec.decode_json(payload, schema_name, key=key)
+            sample = codec.decode_json(payload, schema_name, key=key)
+            stamp_ns, seq = sample.stamp_ns, sample.seq
         else:
-            obj = orjson.loads(payload)
+            header = _header_decoder.decode(payload)
+            stamp_ns, seq = header.stamp_ns, header.seq
         channel = _json_channel(key, schema_name, encoding)
-        return Entry(channel, int(obj["stamp_ns"]), int(obj["seq"]) & 0xFFFFFFFF, payload)
-    except (SampleError, orjson.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        if len(_json_routes) < _MAX_ROUTES:
+            _json_routes[(key, encoding)] = (channel, schema_name)
+        return Entry(channel, stamp_ns, seq & 0xFFFFFFFF, payload)
+    except (SampleError, msgspec.DecodeError) as exc:
         reason = exc.reason if isinstance(exc, SampleError) else "schema"
         return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
 

@@ -20,7 +20,7 @@ import zenoh
 
 from netrobot import keys
 from netrobot.bus.pubsub import RawSample, to_raw
-from netrobot.recording.channels import META_INVALID, to_entry
+from netrobot.recording.channels import to_entry
 from netrobot.recording.writer import RecordingWriter, RotationPolicy
 from netrobot.service import Service
 
@@ -56,6 +56,14 @@ class Recorder(Service):
         self._wake = threading.Event()
         self._idle = False
         self._dropped_unreported = 0
+        self._received = 0
+        self._dropped = 0
+        self.counters.track("received", lambda: self._received)
+        self.counters.track("dropped", lambda: self._dropped)
+        self._unsubscribed = threading.Event()
+        self._closed = False
+        self._late = 0
+        self.counters.track("late_after_stop", lambda: self._late)
         self._drop_window_start = 0
         self._subscribers: list[zenoh.Subscriber] = []
         self._thread: threading.Thread | None = None
@@ -76,17 +84,20 @@ class Recorder(Service):
         raw = to_raw(sample)
         size = len(raw.payload)
         with self._lock:
+            if self._closed:  # a callback still in flight after unsubscribing
+                self._late += 1
+                return
             if len(self._queue) >= self.config.max_queue or (
                 self._queued_bytes + size > self.config.max_queue_bytes
             ):
                 if not self._dropped_unreported:
                     self._drop_window_start = raw.receive_ns
                 self._dropped_unreported += 1
-                self.counters.incr("dropped")
+                self._dropped += 1
                 return
             self._queue.append(raw)
             self._queued_bytes += size
-        self.counters.incr("received")
+            self._received += 1
         if self._idle:
             self._idle = False
             self._wake.set()
@@ -103,6 +114,9 @@ class Recorder(Service):
         for sub in self._subscribers:
             sub.undeclare()
         self._subscribers.clear()
+        with self._lock:  # after this no callback enqueues; the writer drains what is queued
+            self._closed = True
+        self._unsubscribed.set()
         self._wake.set()
         if self._thread is not None:
             self._thread.join()
@@ -125,6 +139,8 @@ class Recorder(Service):
             batch = self._take_batch()
             for raw in batch:
                 self._write(raw)
+            if batch:
+                self.counters.incr("recorded", len(batch))
             now = time.monotonic()
             if now >= next_flush:
                 self._report_drops()
@@ -132,7 +148,7 @@ class Recorder(Service):
                 self.writer.maybe_rotate()
                 next_flush = now + self.config.flush_interval_s
             if not batch:
-                if self.stopping and not self._queue:
+                if self._unsubscribed.is_set() and not self._queue:
                     return
                 self._idle = True
                 if not self._queue:
@@ -162,7 +178,7 @@ class Recorder(Service):
             raw.receive_ns,
             validate=self.config.validate,
         )
-        reason = dict(entry.channel.metadata).get(META_INVALID)
+        reason = entry.channel.invalid
         if reason is not None:
             self.counters.incr(f"invalid.{reason}")
             if (raw.key, reason) not in self._logged:
@@ -173,7 +189,6 @@ class Recorder(Service):
                     raw.key,
                 )
         self.writer.write(entry, raw.receive_ns)
-        self.counters.incr("recorded")
 
     def _report_drops(self) -> None:
         with self._lock:

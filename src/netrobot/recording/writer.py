@@ -1,6 +1,6 @@
 """An MCAP file set that rotates by size and duration and flushes on a schedule.
 
-Wraps :class:`mcap.writer.Writer` (the fixed start/register/add/finish sequence) with what a
+Wraps :class:`ChunkedWriter` (the fixed start/register/add/finish sequence) with what a
 long-running recorder needs: schema and channel registration on first use in each file,
 zstd chunks closed at least every ``flush_interval_s`` so a kill -9 loses at most that much,
 and files that are never overwritten.
@@ -15,11 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
-from mcap.writer import CompressionType, Writer
-
 from netrobot import __version__
 from netrobot.errors import RecordingError
 from netrobot.recording.channels import ChannelSpec, Entry
+from netrobot.recording.chunked_writer import ChunkedWriter, Compression
 
 PROFILE = "netrobot"
 META_NAME = "netrobot"
@@ -48,7 +47,7 @@ class RecordingWriter:
         metadata: dict[str, str] | None = None,
         rotation: RotationPolicy = RotationPolicy(),
         chunk_size: int = 4 << 20,
-        compression: CompressionType = CompressionType.ZSTD,
+        compression: Compression = "zstd",
     ) -> None:
         output = Path(output)
         if output.suffix == ".mcap":
@@ -67,7 +66,7 @@ class RecordingWriter:
         self._compression = compression
         self.paths: list[Path] = []
         self._stream: BinaryIO | None = None
-        self._writer: Writer | None = None
+        self._writer: ChunkedWriter | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
         self._opened_at = 0.0
@@ -86,10 +85,12 @@ class RecordingWriter:
             raise RecordingError(f"{path} exists; refusing to overwrite a recording")
         return path
 
-    def _open(self) -> Writer:
+    def _open(self) -> ChunkedWriter:
         path = self._next_path()
         self._stream = open(path, "wb")  # noqa: SIM115 - closed in _close()
-        writer = Writer(self._stream, chunk_size=self._chunk_size, compression=self._compression)
+        writer = ChunkedWriter(
+            self._stream, chunk_size=self._chunk_size, compression=self._compression
+        )
         writer.start(profile=PROFILE, library=f"netrobot {__version__}")
         writer.add_metadata(
             META_NAME,
@@ -101,7 +102,7 @@ class RecordingWriter:
         self._channels.clear()
         return writer
 
-    def _channel_id(self, writer: Writer, spec: ChannelSpec) -> int:
+    def _channel_id(self, writer: ChunkedWriter, spec: ChannelSpec) -> int:
         cid = self._channels.get(spec.ident)
         if cid is not None:
             return cid
