@@ -69,11 +69,13 @@ def _read(path):
     )
 
 
-@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
-def test_same_file_content_as_the_mcap_library_writer(tmp_path, compression):
+@pytest.mark.parametrize(
+    ("compression", "background"), [("zstd", True), ("zstd", False), ("lz4", True), ("", False)]
+)
+def test_same_file_content_as_the_mcap_library_writer(tmp_path, compression, background):
     ours, theirs = tmp_path / "ours.mcap", tmp_path / "theirs.mcap"
     with open(ours, "wb") as f:
-        _write(ChunkedWriter(f, chunk_size=16_000, compression=compression))
+        _write(ChunkedWriter(f, chunk_size=16_000, compression=compression, background=background))
     with open(theirs, "wb") as f:
         _write(Writer(f, chunk_size=16_000, compression=LIBRARY_COMPRESSION[compression]))
     assert _read(ours) == _read(theirs)

@@ -11,8 +11,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import msgspec
 import zenoh
@@ -55,9 +54,11 @@ class Counters:
         return counts
 
 
-@dataclass(frozen=True, slots=True)
-class RawSample:
-    """A sample as received, before decoding: what the recorder stores."""
+class RawSample(NamedTuple):
+    """A sample as received, before decoding: what the recorder stores.
+
+    A named tuple, not a dataclass: it is built once per sample on the hot path.
+    """
 
     key: str
     payload: bytes

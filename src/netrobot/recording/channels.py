@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import msgspec
 
@@ -58,9 +59,8 @@ _json_routes: dict[tuple[str, str], tuple[ChannelSpec, str]] = {}
 the encoding string and key for every sample."""
 
 
-@dataclass(frozen=True, slots=True)
-class Entry:
-    """One message ready for an MCAP writer."""
+class Entry(NamedTuple):
+    """One message ready for an MCAP writer (a named tuple: one is built per sample)."""
 
     channel: ChannelSpec
     publish_ns: int

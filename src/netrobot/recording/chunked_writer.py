@@ -6,16 +6,21 @@ together. This writer packs each message record with one precompiled ``struct`` 
 open chunk and keeps message indexes as flat integer arrays (about 1 µs per message); every
 other record (header, schemas, channels, chunks, indexes, statistics, summary, footer) is
 still serialised by the ``mcap`` library's own record classes, so the layout follows the
-library. The output is checked against the ``mcap`` Python reader and the TypeScript reader
+library. With ``background=True`` chunks are compressed and written by one worker thread
+(zstd and lz4 release the GIL), so a recorder keeps taking samples while a chunk compresses.
+The output is checked against the ``mcap`` Python reader and the TypeScript reader
 ``@mcap/core`` in ``tests/test_chunked_writer.py``.
 """
 
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from array import array
 from collections import defaultdict
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import BinaryIO, Literal
 
 import lz4.frame
@@ -53,12 +58,13 @@ class ChunkedWriter:
         chunk_size: int = 4 << 20,
         compression: Compression = "zstd",
         zstd_level: int = 3,
+        background: bool = False,
+        max_pending_chunks: int = 4,
     ) -> None:
         self._stream = stream
         self._chunk_size = chunk_size
         self._compression = compression
         self._zstd = zstandard.ZstdCompressor(level=zstd_level) if compression == "zstd" else None
-        self._records = RecordBuilder()
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk_indexes: list[ChunkIndex] = []
@@ -67,7 +73,39 @@ class ChunkedWriter:
         self._message_count = 0
         self._start = 0
         self._end = 0
+        self._worker = ThreadPoolExecutor(1, "mcap-chunks") if background else None
+        self._pending: list[Future] = []
+        self._slots = threading.Semaphore(max_pending_chunks)
         self._new_chunk()
+
+    # -- file order: every stream write goes through _emit ---------------------------------
+    def _emit(self, write: Callable[[], None]) -> None:
+        """Run a stream write in file order: inline, or queued on the one worker thread."""
+        if self._worker is None:
+            write()
+            return
+        self._slots.acquire()  # bounded backlog: a slow disk slows the caller, not memory
+
+        def run() -> None:
+            try:
+                write()
+            finally:
+                self._slots.release()
+
+        self._pending = [f for f in self._pending if not f.done()]
+        self._pending.append(self._worker.submit(run))
+
+    def _drain(self) -> None:
+        """Wait for queued writes; re-raises the first error one of them met."""
+        pending, self._pending = self._pending, []
+        for future in pending:
+            future.result()
+
+    def _write_record(self, record: object) -> None:
+        builder = RecordBuilder()
+        record.write(builder)  # type: ignore[attr-defined]
+        blob = builder.end()
+        self._emit(lambda: self._stream.write(blob))
 
     # -- chunk in progress -------------------------------------------------------------------
     def _new_chunk(self) -> None:
@@ -127,31 +165,36 @@ class ChunkedWriter:
     def _finish_chunk(self) -> None:
         if self._chunk_messages == 0:
             return
-        raw = b"".join(self._parts)
-        compressed = self._compress(raw)
+        parts, indexes = self._parts, self._indexes
+        start, end = self._chunk_start, self._chunk_end
         if self._message_count == 0:
-            self._start, self._end = self._chunk_start, self._chunk_end
+            self._start, self._end = start, end
         else:
-            self._start = min(self._start, self._chunk_start)
-            self._end = max(self._end, self._chunk_end)
+            self._start, self._end = min(self._start, start), max(self._end, end)
         self._message_count += self._chunk_messages
-        self._flush_records()
-        chunk_offset = self._stream.tell()
+        self._new_chunk()
+        self._emit(lambda: self._write_chunk(parts, indexes, start, end))
+
+    def _write_chunk(
+        self, parts: list[bytes], indexes: dict[int, array], start: int, end: int
+    ) -> None:
+        """Compress one chunk and write it with its message indexes (runs in file order)."""
+        raw = b"".join(parts)
+        compressed = self._compress(raw)
+        builder = RecordBuilder()
         Chunk(
-            message_start_time=self._chunk_start,
-            message_end_time=self._chunk_end,
+            message_start_time=start,
+            message_end_time=end,
             uncompressed_size=len(raw),
             uncompressed_crc=zlib.crc32(raw),
             compression=self._compression,
             data=compressed,
-        ).write(self._records)
-        chunk_length = self._records.count
-        self._flush_records()
-        index_offset = self._stream.tell()
+        ).write(builder)
+        chunk_offset = self._stream.tell()
+        pieces = [builder.end()]
+        index_offset = position = chunk_offset + len(pieces[0])
         offsets: dict[int, int] = {}
-        position = index_offset
-        pieces = []
-        for channel_id, entries in self._indexes.items():
+        for channel_id, entries in indexes.items():
             body = entries.tobytes()
             offsets[channel_id] = position
             piece = _INDEX_HEADER.pack(Opcode.MESSAGE_INDEX, 6 + len(body), channel_id, len(body))
@@ -160,10 +203,10 @@ class ChunkedWriter:
         self._stream.write(b"".join(pieces))
         self._chunk_indexes.append(
             ChunkIndex(
-                message_start_time=self._chunk_start,
-                message_end_time=self._chunk_end,
+                message_start_time=start,
+                message_end_time=end,
                 chunk_start_offset=chunk_offset,
-                chunk_length=chunk_length,
+                chunk_length=index_offset - chunk_offset,
                 message_index_offsets=offsets,
                 message_index_length=position - index_offset,
                 compression=self._compression,
@@ -171,16 +214,11 @@ class ChunkedWriter:
                 uncompressed_size=len(raw),
             )
         )
-        self._new_chunk()
-
-    def _flush_records(self) -> None:
-        self._stream.write(self._records.end())
 
     # -- the fixed call sequence ------------------------------------------------------------
     def start(self, profile: str = "", library: str = "") -> None:
-        self._stream.write(MAGIC)
-        Header(profile=profile, library=library).write(self._records)
-        self._flush_records()
+        self._emit(lambda: self._stream.write(MAGIC))
+        self._write_record(Header(profile=profile, library=library))
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
@@ -208,25 +246,30 @@ class ChunkedWriter:
         return channel.id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._flush_records()
-        offset = self._stream.tell()
-        Metadata(name=name, metadata=dict(data)).write(self._records)
-        self._metadata_indexes.append(
-            MetadataIndex(offset=offset, length=self._records.count, name=name)
-        )
-        self._flush_records()
+        builder = RecordBuilder()
+        Metadata(name=name, metadata=dict(data)).write(builder)
+        blob = builder.end()
+
+        def write() -> None:
+            index = MetadataIndex(offset=self._stream.tell(), length=len(blob), name=name)
+            self._metadata_indexes.append(index)
+            self._stream.write(blob)
+
+        self._emit(write)
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (no fsync)."""
         self._finish_chunk()
-        self._flush_records()
+        self._drain()
         self._stream.flush()
 
     def finish(self) -> None:
         """Last chunk, summary (schemas, channels, statistics, indexes), footer, magic."""
         self._finish_chunk()
-        DataEnd(data_section_crc=0).write(self._records)
-        self._flush_records()
+        self._write_record(DataEnd(data_section_crc=0))
+        self._drain()
+        if self._worker is not None:
+            self._worker.shutdown()
         summary_start = self._stream.tell()
         summary = RecordBuilder()
         offsets: list[SummaryOffset] = []
@@ -272,9 +315,8 @@ class ChunkedWriter:
         crc = zlib.crc32(
             struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc
         )
-        self._stream.write(data)
+        footer = RecordBuilder()
         Footer(
             summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
-        ).write(self._records)
-        self._flush_records()
-        self._stream.write(MAGIC)
+        ).write(footer)
+        self._stream.write(data + footer.end() + MAGIC)

@@ -70,16 +70,19 @@ class Player:
         self.session = session
         self.paths = [Path(p) for p in paths]
         self.options = options
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[tuple[str, str], zenoh.Publisher] = {}
         self.stats = PlayStats()
 
-    def _publisher(self, topic: str) -> zenoh.Publisher:
-        pub = self._publishers.get(topic)
+    def _publisher(self, topic: str, encoding: str) -> zenoh.Publisher:
+        """One publisher per key and encoding: a put that names no encoding is cheaper."""
+        pub = self._publishers.get((topic, encoding))
         if pub is None:
             pub = self.session.declare_publisher(
-                topic, congestion_control=zenoh.CongestionControl.BLOCK
+                topic,
+                encoding=zenoh.Encoding(encoding),
+                congestion_control=zenoh.CongestionControl.BLOCK,
             )
-            self._publishers[topic] = pub
+            self._publishers[(topic, encoding)] = pub
         return pub
 
     def messages(self) -> Iterable[RecordedMessage]:
@@ -105,13 +108,15 @@ class Player:
                 if msg.invalid_reason is not None and not self.options.include_invalid:
                     self.stats.skipped_invalid += 1
                     continue
+                wire = msg.wire()  # all the work before the deadline, only the put after it
+                publisher = self._publisher(msg.topic, wire.encoding)
                 wait = pacer.delay(msg.log_ns, time.monotonic())
                 if wait > 0:
                     time.sleep(wait)
-                wire = msg.wire()
-                self._publisher(msg.topic).put(
-                    wire.payload, encoding=wire.encoding, attachment=wire.attachment
-                )
+                if wire.attachment is None:
+                    publisher.put(wire.payload)
+                else:
+                    publisher.put(wire.payload, attachment=wire.attachment)
                 self.stats.published += 1
                 if on_message is not None:
                     on_message(msg)

@@ -4,40 +4,52 @@ from __future__ import annotations
 
 import functools
 import heapq
+import struct
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 from netrobot import codec
 from netrobot.errors import RecordingError
 from netrobot.recording.channels import META_INVALID, to_wire
+from netrobot.recording.chunk_reader import RawMessage, iter_messages
 
 
-@dataclass(frozen=True, slots=True)
-class RecordedMessage:
+class RecordedMessage(RawMessage):
     """One MCAP message with what its channel says about it; times in ns since the epoch."""
 
-    topic: str
-    message_encoding: str
-    schema_name: str
-    metadata: dict[str, str]
-    log_ns: int
-    publish_ns: int
-    sequence: int
-    data: bytes
+    __slots__ = ()
+
+    @property
+    def topic(self) -> str:
+        return self.channel.topic
+
+    @property
+    def message_encoding(self) -> str:
+        return self.channel.message_encoding
+
+    @property
+    def schema_name(self) -> str:
+        return self.channel.schema_name
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        return self.channel.metadata
 
     @property
     def invalid_reason(self) -> str | None:
-        return self.metadata.get(META_INVALID)
+        return self.channel.metadata.get(META_INVALID)
 
     def wire(self) -> codec.Wire:
         """The payload, encoding and attachment as they were on the bus."""
         return to_wire(
-            self.metadata, self.message_encoding, self.publish_ns, self.sequence, self.data
+            self.channel.metadata,
+            self.channel.message_encoding,
+            self.publish_ns,
+            self.sequence,
+            self.data,
         )
 
 
@@ -57,24 +69,16 @@ def topic_filter(key_exprs: Iterable[str] | None):
     return lambda topic: any(_matches(e, topic) for e in exprs)
 
 
-def _iter_file(path: Path, start_ns: int | None, end_ns: int | None) -> Iterator[RecordedMessage]:
+def _iter_file(
+    path: Path, start_ns: int | None, end_ns: int | None, keep_topic
+) -> Iterator[RecordedMessage]:
     try:
         with open(path, "rb") as stream:
-            reader = make_reader(stream)
-            for schema, channel, message in reader.iter_messages(
-                starting_at=start_ns, ending_before=end_ns, log_time_order=True
+            for raw in iter_messages(
+                stream, start_ns=start_ns, end_ns=end_ns, keep_topic=keep_topic
             ):
-                yield RecordedMessage(
-                    channel.topic,
-                    channel.message_encoding,
-                    schema.name if schema is not None else "",
-                    channel.metadata,
-                    message.log_time,
-                    message.publish_time,
-                    message.sequence,
-                    message.data,
-                )
-    except (McapError, EOFError, ValueError, OSError) as exc:
+                yield RecordedMessage(*raw)
+    except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
         raise RecordingError(
             f"cannot read {path}: {exc}; if the recorder was killed, run "
             f"'netrobot recover {path} -o FIXED.mcap'"
@@ -91,7 +95,10 @@ def read_messages(
 ) -> Iterator[RecordedMessage]:
     """Messages of every file merged by log time, filtered by key expressions and time."""
     keep = topic_filter(topics)
-    streams = [_iter_file(Path(p), start_ns, end_ns) for p in paths]
-    for msg in heapq.merge(*streams, key=lambda m: m.log_ns):
-        if keep(msg.topic) and (include_invalid or msg.invalid_reason is None):
+    streams = [_iter_file(Path(p), start_ns, end_ns, keep) for p in paths]
+    if not streams:
+        return
+    merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: m.log_ns)
+    for msg in merged:
+        if include_invalid or msg.invalid_reason is None:
             yield msg

@@ -48,6 +48,7 @@ class RecordingWriter:
         rotation: RotationPolicy = RotationPolicy(),
         chunk_size: int = 4 << 20,
         compression: Compression = "zstd",
+        background: bool = True,
     ) -> None:
         output = Path(output)
         if output.suffix == ".mcap":
@@ -64,6 +65,7 @@ class RecordingWriter:
         self.rotation = rotation
         self._chunk_size = chunk_size
         self._compression = compression
+        self._background = background
         self.paths: list[Path] = []
         self._stream: BinaryIO | None = None
         self._writer: ChunkedWriter | None = None
@@ -89,7 +91,10 @@ class RecordingWriter:
         path = self._next_path()
         self._stream = open(path, "wb")  # noqa: SIM115 - closed in _close()
         writer = ChunkedWriter(
-            self._stream, chunk_size=self._chunk_size, compression=self._compression
+            self._stream,
+            chunk_size=self._chunk_size,
+            compression=self._compression,
+            background=self._background,
         )
         writer.start(profile=PROFILE, library=f"netrobot {__version__}")
         writer.add_metadata(
