@@ -1,0 +1,194 @@
+"""Scripted human-human behaviour: customers who browse, ask and leave; a shopkeeper who waits,
+offers help, presents products and answers.
+
+Each script is a generator over a :class:`~netrobot.sim.world.Simulation`: it commands people
+and yields a number of seconds or a condition to wait for. The shopkeeper's style is
+``proactive`` (approaches browsing customers and offers help, once: a declined offer is not
+repeated) or ``passive`` (waits at the counter until called).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
+
+from netrobot.sim.people import Person, draw
+from netrobot.sim.scenario import Display, Scenario
+from netrobot.sim.world import Script, Simulation
+
+Style = Literal["proactive", "passive"]
+PRESENT_SIDE_M = 0.75
+PRESENT_FORWARD_M = 0.25
+FACE_TO_FACE_M = 1.0
+
+
+def _pick(rng: np.random.Generator, options: list[str]) -> str:
+    return options[int(rng.integers(len(options)))]
+
+
+def _fill(template: str, scenario: Scenario, product: str) -> str:
+    p = scenario.product(product)
+    return template.format(brand=p.brand, model=p.model, **p.attributes)
+
+
+def present_spot(sim: Simulation, display: Display, shopkeeper: Person) -> tuple[
+        tuple[float, float], float]:
+    """Beside the product, half-facing the customer's viewpoint (Yamaoka et al.'s formation):
+    the free side nearer the shopkeeper; returns the spot and the heading to take there."""
+    view, table = display.viewpoint, display.table
+    fx, fy = table.x - view.x, table.y - view.y
+    norm = math.hypot(fx, fy) or 1.0
+    fx, fy = fx / norm, fy / norm
+    candidates = []
+    for side in (1.0, -1.0):
+        x = view.x - side * fy * PRESENT_SIDE_M + fx * PRESENT_FORWARD_M
+        y = view.y + side * fx * PRESENT_SIDE_M + fy * PRESENT_FORWARD_M
+        blocked = not sim.grid.is_free(x, y)
+        candidates.append((blocked, math.hypot(x - shopkeeper.x, y - shopkeeper.y), (x, y)))
+    _, _, (x, y) = min(candidates)
+    mid_x, mid_y = (view.x + table.x) / 2, (view.y + table.y) / 2
+    return (x, y), math.atan2(mid_y - y, mid_x - x)
+
+
+def _arrived(*people: Person) -> Callable[[], bool]:
+    return lambda: all(not p.walking for p in people)
+
+
+def _silent(sim: Simulation, *people: Person) -> Callable[[], bool]:
+    return lambda: all(sim.t >= p.speaking_until for p in people)
+
+
+def _turn(sim: Simulation, speaker: Person, text: str, intent: str,
+          product: str | None = None) -> Script:
+    """Say something, then wait for the end plus the listener's reaction delay."""
+    sim.say(speaker, text, intent, product)
+    yield _silent(sim, speaker)
+    yield draw(sim.scenario.behaviour.reaction_delay_s, sim.rng)
+
+
+def _go_present(sim: Simulation, shopkeeper: Person, customer: Person,
+                display: Display) -> Script:
+    spot, heading = present_spot(sim, display, shopkeeper)
+    sim.walk(shopkeeper, display.product, xy=spot, facing=heading)
+    yield _arrived(shopkeeper, customer)
+    sim.set_formation("present_object", display.product, customer, shopkeeper)
+
+
+def _go_home(sim: Simulation, shopkeeper: Person, customer: Person) -> Script:
+    home = sim.scenario.room.shopkeeper_home
+    sim.walk(shopkeeper, home.name)
+    yield _arrived(shopkeeper)
+    if customer.present:
+        sim.set_formation("waiting", None, customer, shopkeeper)
+
+
+def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) -> Script:
+    """One customer visit from the door back to the door."""
+    scenario, rng, b = sim.scenario, sim.rng, sim.scenario.behaviour
+    dialogue = scenario.dialogue
+    sim.interaction_id = f"i{sim.seed}-{number}"
+    customer = sim.spawn("customer", scenario.room.door.name)
+    displays = list(scenario.displays)
+    visits = [displays[i] for i in rng.permutation(len(displays))]
+    visits = visits[: max(1, round(draw(b.products_per_visit, rng)))]
+    engaged = declined = greeted = False
+    sim.set_formation("waiting", None, customer, shopkeeper)
+    if style == "proactive" and rng.random() < 0.4:
+        greeted = True
+        yield 0.5
+        yield from _turn(sim, shopkeeper, _pick(rng, dialogue.greetings), "greeting")
+    for display in visits:
+        product = display.product
+        sim.walk(customer, product)
+        if engaged:
+            yield from _go_present(sim, shopkeeper, customer, display)
+        yield _arrived(customer)
+        if not engaged:
+            browse = draw(b.browse_s, rng)
+            if style == "proactive" and not declined:
+                yield float(rng.uniform(1.0, 3.0))
+                yield from _go_present(sim, shopkeeper, customer, display)
+                offer = _pick(rng, dialogue.offers_help)
+                if not greeted:
+                    offer = f"{_pick(rng, dialogue.greetings)} {offer}"
+                    greeted = True
+                yield from _turn(sim, shopkeeper, offer, "offer_help", product)
+                if rng.random() < b.p_decline_help:
+                    declined = True
+                    yield from _turn(sim, customer, _pick(rng, dialogue.customer_declines),
+                                     "decline", product)
+                    yield from _go_home(sim, shopkeeper, customer)
+                    yield browse
+                    continue
+                yield from _turn(sim, customer, _pick(rng, dialogue.customer_accepts), "accept",
+                                 product)
+                engaged = True
+            else:
+                yield browse
+                if rng.random() < 0.35:
+                    continue  # looks on without asking for help
+                yield from _turn(sim, customer, _pick(rng, dialogue.customer_calls), "call",
+                                 product)
+                yield from _go_present(sim, shopkeeper, customer, display)
+                yield from _turn(sim, shopkeeper, _pick(rng, dialogue.offers_help), "offer_help",
+                                 product)
+                engaged = True
+        if rng.random() < 0.6:
+            intro = _fill(_pick(rng, dialogue.introductions), scenario, product)
+            yield from _turn(sim, shopkeeper, intro, "introduce", product)
+        for _ in range(max(1, round(draw(b.questions_per_product, rng)))):
+            intent = dialogue.intents[int(rng.integers(len(dialogue.intents)))]
+            yield from _turn(sim, customer, _pick(rng, intent.paraphrases), intent.id, product)
+            answer = _fill(_pick(rng, intent.answers), scenario, product)
+            yield from _turn(sim, shopkeeper, answer, f"answer:{intent.id}", product)
+            yield float(rng.uniform(0.3, 2.0))
+        if rng.random() < b.p_wander:
+            other = _pick(rng, [p for p in scenario.places if p != product])
+            sim.walk(customer, other)
+            yield _arrived(customer)
+            yield draw(b.browse_s, rng) / 2
+    yield from _leave(sim, shopkeeper, customer, engaged)
+
+
+def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool) -> Script:
+    rng, dialogue = sim.rng, sim.scenario.dialogue
+    if engaged and rng.random() < sim.scenario.behaviour.p_customer_farewell:
+        yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
+        yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
+    door = sim.scenario.room.door
+    sim.walk(customer, door.name, facing=math.radians(door.facing_deg) + math.pi)
+    if shopkeeper.place != sim.scenario.room.shopkeeper_home.name:
+        sim.walk(shopkeeper, sim.scenario.room.shopkeeper_home.name)
+    yield _arrived(customer)
+    sim.remove(customer)
+    yield _arrived(shopkeeper)
+    sim.set_formation("none", None)
+    sim.interaction_id = None
+
+
+def shop_day(sim: Simulation, interactions: int, *, gap_s: float = 2.0,
+             style: Style | None = None) -> Script:
+    """A shopkeeper at the counter and ``interactions`` customer visits, one after another;
+    each visit draws the shopkeeper's style unless ``style`` fixes it."""
+    shopkeeper = sim.spawn("shopkeeper", sim.scenario.room.shopkeeper_home.name)
+    for number in range(interactions):
+        chosen: Style = style or ("proactive" if sim.rng.random()
+                                  < sim.scenario.behaviour.proactive_share else "passive")
+        yield from interaction(sim, shopkeeper, chosen, number)
+        yield gap_s
+
+
+def browser(sim: Simulation, visits: int = 2) -> Script:
+    """A customer who looks at products and leaves without talking (crowds for tracking)."""
+    customer = sim.spawn("customer", sim.scenario.room.door.name)
+    names = [d.product for d in sim.scenario.displays]
+    for _ in range(visits):
+        sim.walk(customer, _pick(sim.rng, names))
+        yield _arrived(customer)
+        yield draw(sim.scenario.behaviour.browse_s, sim.rng)
+    sim.walk(customer, sim.scenario.room.door.name)
+    yield _arrived(customer)
+    sim.remove(customer)
