@@ -21,6 +21,13 @@ from netrobot.recording.recover import recover as recover_file
 from netrobot.recording.summary import summarize
 from netrobot.recording.writer import RotationPolicy
 
+topics_option = click.option(
+    "--topics",
+    "topics",
+    multiple=True,
+    metavar="KEYEXPR",
+    help="Only keys matching this key expression (repeatable).",
+)
 files_argument = click.argument(
     "files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path)
 )
@@ -108,13 +115,7 @@ def _seconds_to_ns(files: tuple[Path, ...], start: float | None, end: float | No
     show_default=True,
     help="Speed factor; 0 = as fast as possible.",
 )
-@click.option(
-    "--topics",
-    "topics",
-    multiple=True,
-    metavar="KEYEXPR",
-    help="Only keys matching this key expression (repeatable).",
-)
+@topics_option
 @click.option("--start", type=float, help="Start this many seconds into the recording.")
 @click.option("--end", type=float, help="Stop this many seconds into the recording.")
 @click.option("--loop", is_flag=True, help="Start again at the end, until interrupted.")
@@ -212,13 +213,7 @@ def message_to_json(msg: RecordedMessage) -> dict:
 
 @click.command()
 @files_argument
-@click.option(
-    "--topics",
-    "topics",
-    multiple=True,
-    metavar="KEYEXPR",
-    help="Only keys matching this key expression (repeatable).",
-)
+@topics_option
 @click.option("-n", "--limit", type=int, help="Print at most this many samples.")
 def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None) -> None:
     """Decoded samples as JSON lines, merged by time."""
