@@ -1,7 +1,8 @@
 """Depth rendering benchmark: can one core simulate the shop's ceiling sensors in real time?
 
-Each of the camera shop's sensors gets a :class:`netrobot.sim.depth.DepthRenderer` (default
-Kinect v2 noise, frame drops off so that cheap dropped frames do not flatter the number).
+Each of the scenario's sensors (``--scenario``, default the camera shop; ``phone-shop`` mixes
+Kinect v1 and v2) gets a :class:`netrobot.sim.depth.DepthRenderer` (default Kinect v2 noise,
+frame drops off so that cheap dropped frames do not flatter the number).
 64 scenes per sensor are drawn up front, each with 2-6 bodies standing inside that sensor's
 view (random height, shoulders and heading; one in five scenes includes the robot), and the
 renderers are cycled round-robin on the calling thread until ``seconds`` have passed.

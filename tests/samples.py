@@ -124,5 +124,12 @@ EXAMPLES: dict[str, m.Sample] = {
             trained_on=["a.mcap"],
             metrics={"acc": 0.6},
         ),
+        m.TrueUtterance(**HEADER, utterance_id="u-1", interaction_id="i-1", speaker_track_id=17,
+                        role="customer", true_text="can it shoot video",
+                        recognised_text="can it should video", outcome="minor",
+                        intent="ask_video", start_ns=1, end_ns=2, product="sony"),
+        m.InteractionEvent(**HEADER, interaction_id="i-1", track_id=17, role="customer",
+                           event="motion_start", place_from="door", place_to="sony",
+                           shopkeeper_style="proactive"),
     ]
 }

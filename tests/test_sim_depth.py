@@ -58,22 +58,34 @@ def test_principal_pixel_sees_the_floor_under_each_sensor(shop):
         assert (float(x), float(y), float(z)) == pytest.approx((sensor.x, sensor.y, 0.0))
 
 
+def test_yaw_zero_is_a_real_downward_camera():
+    # a right-handed camera frame with z_cam down and x_cam along world +x has y_cam along -y
+    cam = CameraModel.from_sensor(Sensor(id="s", x=1.0, y=2.0, height_m=3.0))
+    u, v, d = cam.world_to_pixel([1.0, 1.0, 1.0, 1.5], [2.0, 2.5, 1.5, 2.0], [1.7] * 4)
+    np.testing.assert_allclose(d, 1.3)
+    assert (float(u[0]), float(v[0])) == pytest.approx((cam.cx, cam.cy))
+    assert v[1] < v[0] < v[2]  # larger y: smaller row
+    assert u[1] == pytest.approx(cam.cx) and u[2] == pytest.approx(cam.cx)
+    assert u[3] > u[0] and v[3] == pytest.approx(cam.cy)  # larger x: larger column
+    assert float(v[1]) == pytest.approx(cam.cy - cam.fy * 0.5 / 1.3)
+    assert float(u[3]) == pytest.approx(cam.cx + cam.fx * 0.5 / 1.3)
+    # and the explicit formulas of the docstring, back from pixels
+    x, y, z = cam.pixel_to_world(cam.cx + 130, cam.cy + 65, 2.6)
+    assert (float(x), float(y), float(z)) == pytest.approx(
+        (1.0 + 130 * 2.6 / cam.fx, 2.0 - 65 * 2.6 / cam.fy, 0.4))
+
+
 def test_yaw_convention_with_a_90_degree_sensor():
     cam = CameraModel.from_sensor(Sensor(id="s", x=1.0, y=2.0, height_m=3.0, yaw_deg=90))
-    # u runs along +x rotated by 90 degrees = world +y; v along +y rotated = world -x.
+    # the camera turned counter-clockwise by 90 degrees: u runs along world +y, v along +x
     u, v, d = cam.world_to_pixel(1.0, 2.5, 0.0)
     assert (float(u), float(v), float(d)) == pytest.approx((cam.cx + cam.fx * 0.5 / 3, cam.cy, 3))
     u, v, _ = cam.world_to_pixel(1.5, 2.0, 0.0)
-    assert (float(u), float(v)) == pytest.approx((cam.cx, cam.cy - cam.fy * 0.5 / 3))
+    assert (float(u), float(v)) == pytest.approx((cam.cx, cam.cy + cam.fy * 0.5 / 3))
     x, y, _ = cam.pixel_to_world(cam.cx + 100, cam.cy, 3.0)
     assert float(x) == pytest.approx(1.0) and float(y) > 2.0
-
-
-def test_yaw_zero_image_is_a_floor_plan():
-    cam = CameraModel.from_sensor(Sensor(id="s", x=1.0, y=2.0))
-    u, v, _ = cam.world_to_pixel([1.5, 1.0], [2.0, 2.5], [0.0, 0.0])
-    assert u[0] > cam.cx and v[0] == pytest.approx(cam.cy)
-    assert u[1] == pytest.approx(cam.cx) and v[1] > cam.cy
+    x, y, _ = cam.pixel_to_world(cam.cx, cam.cy - 100, 3.0)
+    assert float(x) < 1.0 and float(y) == pytest.approx(2.0)
 
 
 def test_footprint_and_sees():
@@ -126,6 +138,22 @@ def test_yawed_sensor_renders_people_where_the_camera_model_says(shop):
     assert math.hypot(wx - 3.6, wy - 3.0) < 0.05 and abs(wz - 1.8) < 0.03
 
 
+@pytest.mark.parametrize(("yaw", "dx", "dy", "side"),
+                         [(0.0, 0.0, 0.5, "up"), (0.0, 0.5, 0.0, "right"),
+                          (90.0, 0.0, 0.5, "right"), (90.0, 0.5, 0.0, "down")])
+def test_rendered_frame_is_what_a_real_downward_camera_sees(shop, yaw, dx, dy, side):
+    """At yaw 0 a person further along +y is higher up in the frame (smaller row) and one
+    further along +x is to the right; a 90 degree yaw turns both a quarter turn."""
+    sensor = msgspec.structs.replace(shop.sensors[4], yaw_deg=yaw)
+    r = DepthRenderer(shop, sensor, seed=3, noise=DepthNoise.off())
+    mask, _ = person_mask(r, [PersonPose(sensor.x + dx, sensor.y + dy, 0.0, 1.7)])
+    rows, cols = np.nonzero(mask)
+    dv, du = rows.mean() - r.camera.cy, cols.mean() - r.camera.cx
+    expected = {"up": (-1, 0), "down": (1, 0), "right": (0, 1)}[side]
+    for got, sign in zip((dv, du), expected, strict=True):
+        assert got * sign > 40 if sign else abs(got) < 5
+
+
 def test_shoulders_lie_across_the_heading(shop):
     r = renderer(shop)
     mask, _ = person_mask(r, [PersonPose(3.0, 3.3, heading_rad=0.0)])  # facing +x = +u
@@ -139,8 +167,9 @@ def test_two_people_40_cm_apart_give_two_head_maxima(shop):
     frame = r.render(people).astype(np.float64) / 1000
     cam = r.camera
     _, (v_a, v_b), _ = cam.world_to_pixel([3.0, 3.0], [3.1, 3.5], [1.7, 1.7])
+    assert v_b < v_a  # the one further along +y is higher up in the image
     col = round(cam.cx)
-    strip = frame[math.floor(v_a) - 6: math.ceil(v_b) + 7, col - 2: col + 3]
+    strip = frame[math.floor(v_b) - 6: math.ceil(v_a) + 7, col - 2: col + 3]
     height = np.where(strip > 0, 3.0 - strip, np.nan)
     profile = np.nanmax(height, axis=1)  # highest reading per image row
     third = len(profile) // 3

@@ -31,3 +31,7 @@ class SampleError(NetrobotError):
 
 class RecordingError(NetrobotError):
     """An MCAP recording cannot be read, written or recovered."""
+
+
+class SimulationError(NetrobotError):
+    """A simulation stopped making progress (a script waits for something that never happens)."""

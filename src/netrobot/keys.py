@@ -31,6 +31,11 @@ KINDS: dict[tuple[str, str], str] = {
     ("robot", "state"): "netrobot.RobotState",
     ("system", "health"): "netrobot.ServiceHealth",
     ("learning", "model"): "netrobot.ModelAnnouncement",
+    # Ground truth, published only by the simulator, beside what its sensors publish.
+    ("truth", "track"): "netrobot.PersonTrack",
+    ("truth", "formation"): "netrobot.FormationState",
+    ("truth", "utterance"): "netrobot.TrueUtterance",
+    ("truth", "event"): "netrobot.InteractionEvent",
 }
 
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")

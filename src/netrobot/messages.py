@@ -213,6 +213,37 @@ class ModelAnnouncement(Sample, frozen=True):
     metrics: dict[str, float] = {}
 
 
+class TrueUtterance(Sample, frozen=True):
+    """Simulator ground truth of one utterance: what was said, and what the phone heard."""
+
+    schema_name: ClassVar[str] = "netrobot.TrueUtterance"
+    utterance_id: str
+    interaction_id: str
+    speaker_track_id: int
+    role: Role
+    true_text: str
+    recognised_text: str
+    outcome: Literal["correct", "minor", "nonsense"]
+    intent: str
+    start_ns: NonNegInt
+    end_ns: NonNegInt
+    product: str | None = None
+
+
+class InteractionEvent(Sample, frozen=True):
+    """Simulator ground truth: someone entered, left, started walking, stopped or spoke."""
+
+    schema_name: ClassVar[str] = "netrobot.InteractionEvent"
+    interaction_id: str
+    track_id: int
+    role: Role
+    event: Literal["enter", "leave", "motion_start", "stop", "speech"]
+    place_from: str | None = None
+    place_to: str | None = None
+    utterance_id: str | None = None
+    shopkeeper_style: Literal["proactive", "passive"] | None = None
+
+
 SAMPLE_TYPES: dict[str, type[Sample]] = {
     t.schema_name: t
     for t in (
@@ -228,5 +259,7 @@ SAMPLE_TYPES: dict[str, type[Sample]] = {
         RobotState,
         ServiceHealth,
         ModelAnnouncement,
+        TrueUtterance,
+        InteractionEvent,
     )
 }

@@ -34,8 +34,9 @@ def _fill(template: str, scenario: Scenario, product: str) -> str:
     return template.format(brand=p.brand, model=p.model, **p.attributes)
 
 
-def present_spot(sim: Simulation, display: Display, shopkeeper: Person) -> tuple[
-        tuple[float, float], float]:
+def present_spot(
+    sim: Simulation, display: Display, shopkeeper: Person
+) -> tuple[tuple[float, float], float]:
     """Beside the product, half-facing the customer's viewpoint (Yamaoka et al.'s formation):
     the free side nearer the shopkeeper; returns the spot and the heading to take there."""
     view, table = display.viewpoint, display.table
@@ -61,16 +62,16 @@ def _silent(sim: Simulation, *people: Person) -> Callable[[], bool]:
     return lambda: all(sim.t >= p.speaking_until for p in people)
 
 
-def _turn(sim: Simulation, speaker: Person, text: str, intent: str,
-          product: str | None = None) -> Script:
+def _turn(
+    sim: Simulation, speaker: Person, text: str, intent: str, product: str | None = None
+) -> Script:
     """Say something, then wait for the end plus the listener's reaction delay."""
     sim.say(speaker, text, intent, product)
     yield _silent(sim, speaker)
     yield draw(sim.scenario.behaviour.reaction_delay_s, sim.rng)
 
 
-def _go_present(sim: Simulation, shopkeeper: Person, customer: Person,
-                display: Display) -> Script:
+def _go_present(sim: Simulation, shopkeeper: Person, customer: Person, display: Display) -> Script:
     spot, heading = present_spot(sim, display, shopkeeper)
     sim.walk(shopkeeper, display.product, xy=spot, facing=heading)
     yield _arrived(shopkeeper, customer)
@@ -90,6 +91,7 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
     scenario, rng, b = sim.scenario, sim.rng, sim.scenario.behaviour
     dialogue = scenario.dialogue
     sim.interaction_id = f"i{sim.seed}-{number}"
+    sim.interaction_style = style
     customer = sim.spawn("customer", scenario.room.door.name)
     displays = list(scenario.displays)
     visits = [displays[i] for i in rng.permutation(len(displays))]
@@ -118,23 +120,27 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
                 yield from _turn(sim, shopkeeper, offer, "offer_help", product)
                 if rng.random() < b.p_decline_help:
                     declined = True
-                    yield from _turn(sim, customer, _pick(rng, dialogue.customer_declines),
-                                     "decline", product)
+                    yield from _turn(
+                        sim, customer, _pick(rng, dialogue.customer_declines), "decline", product
+                    )
                     yield from _go_home(sim, shopkeeper, customer)
                     yield browse
                     continue
-                yield from _turn(sim, customer, _pick(rng, dialogue.customer_accepts), "accept",
-                                 product)
+                yield from _turn(
+                    sim, customer, _pick(rng, dialogue.customer_accepts), "accept", product
+                )
                 engaged = True
             else:
                 yield browse
                 if rng.random() < 0.35:
                     continue  # looks on without asking for help
-                yield from _turn(sim, customer, _pick(rng, dialogue.customer_calls), "call",
-                                 product)
+                yield from _turn(
+                    sim, customer, _pick(rng, dialogue.customer_calls), "call", product
+                )
                 yield from _go_present(sim, shopkeeper, customer, display)
-                yield from _turn(sim, shopkeeper, _pick(rng, dialogue.offers_help), "offer_help",
-                                 product)
+                yield from _turn(
+                    sim, shopkeeper, _pick(rng, dialogue.offers_help), "offer_help", product
+                )
                 engaged = True
         if rng.random() < 0.6:
             intro = _fill(_pick(rng, dialogue.introductions), scenario, product)
@@ -146,20 +152,43 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
             yield from _turn(sim, shopkeeper, answer, f"answer:{intent.id}", product)
             yield float(rng.uniform(0.3, 2.0))
         if rng.random() < b.p_wander:
-            other = _pick(rng, [p for p in scenario.places if p != product])
+            other = _pick(rng, [d.product for d in scenario.displays if d.product != product])
             sim.walk(customer, other)
+            sim.set_formation("waiting", None, customer, shopkeeper)  # left the formation
             yield _arrived(customer)
             yield draw(b.browse_s, rng) / 2
     yield from _leave(sim, shopkeeper, customer, engaged)
 
 
+def face_to_face_spot(
+    sim: Simulation, customer: Person, shopkeeper: Person
+) -> tuple[tuple[float, float], float]:
+    """Where a customer stands to talk to the shopkeeper at their spot: Hall's personal
+    distance (about 1 m) towards the room, facing them."""
+    home = sim.scenario.room.shopkeeper_home
+    toward = math.radians(home.facing_deg)
+    x, y = home.x + FACE_TO_FACE_M * math.cos(toward), home.y + FACE_TO_FACE_M * math.sin(toward)
+    x, y = sim.grid.nearest_free(x, y)
+    return (x, y), math.atan2(home.y - y, home.x - x)
+
+
 def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool) -> Script:
     rng, dialogue = sim.rng, sim.scenario.dialogue
-    if engaged and rng.random() < sim.scenario.behaviour.p_customer_farewell:
+    home = sim.scenario.room.shopkeeper_home
+    if engaged and rng.random() < 0.35:  # thanks the shopkeeper face to face at the counter
+        spot, facing = face_to_face_spot(sim, customer, shopkeeper)
+        sim.walk(customer, home.name, xy=spot, facing=facing)
+        sim.walk(shopkeeper, home.name, facing=facing + math.pi)
+        yield _arrived(customer, shopkeeper)
+        sim.set_formation("face_to_face", home.name, customer, shopkeeper)
+        yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
+        yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
+    elif engaged and rng.random() < sim.scenario.behaviour.p_customer_farewell:
         yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
         yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
     door = sim.scenario.room.door
     sim.walk(customer, door.name, facing=math.radians(door.facing_deg) + math.pi)
+    sim.set_formation("waiting", None, customer, shopkeeper)
     if shopkeeper.place != sim.scenario.room.shopkeeper_home.name:
         sim.walk(shopkeeper, sim.scenario.room.shopkeeper_home.name)
     yield _arrived(customer)
@@ -169,16 +198,34 @@ def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool)
     sim.interaction_id = None
 
 
-def shop_day(sim: Simulation, interactions: int, *, gap_s: float = 2.0,
-             style: Style | None = None) -> Script:
+def shop_day(
+    sim: Simulation, interactions: int, *, gap_s: float = 2.0, style: Style | None = None
+) -> Script:
     """A shopkeeper at the counter and ``interactions`` customer visits, one after another;
     each visit draws the shopkeeper's style unless ``style`` fixes it."""
     shopkeeper = sim.spawn("shopkeeper", sim.scenario.room.shopkeeper_home.name)
     for number in range(interactions):
-        chosen: Style = style or ("proactive" if sim.rng.random()
-                                  < sim.scenario.behaviour.proactive_share else "passive")
+        chosen: Style = style or (
+            "proactive" if sim.rng.random() < sim.scenario.behaviour.proactive_share else "passive"
+        )
         yield from interaction(sim, shopkeeper, chosen, number)
         yield gap_s
+
+
+def free_spot_near(sim: Simulation, place: str, person: Person, *,
+                   spacing: float = 0.6) -> tuple[float, float]:
+    """A spot at ``place`` at least ``spacing`` from where everyone else stands or heads,
+    so a crowd at one display stands side by side, not inside each other."""
+    spot = sim.scenario.places[place]
+    taken = [(p.path[-1] if p.path else (p.x, p.y)) for p in sim.people.values()
+             if p.id != person.id]
+    facing = math.radians(spot.facing_deg)
+    side = (-math.sin(facing), math.cos(facing))
+    for k in (0, 1, -1, 2, -2, 3, -3):
+        xy = sim.grid.nearest_free(spot.x + k * spacing * side[0], spot.y + k * spacing * side[1])
+        if all(math.dist(xy, t) >= spacing for t in taken):
+            return xy
+    return spot.x, spot.y
 
 
 def browser(sim: Simulation, visits: int = 2) -> Script:
@@ -186,7 +233,8 @@ def browser(sim: Simulation, visits: int = 2) -> Script:
     customer = sim.spawn("customer", sim.scenario.room.door.name)
     names = [d.product for d in sim.scenario.displays]
     for _ in range(visits):
-        sim.walk(customer, _pick(sim.rng, names))
+        place = _pick(sim.rng, names)
+        sim.walk(customer, place, xy=free_spot_near(sim, place, customer))
         yield _arrived(customer)
         yield draw(sim.scenario.behaviour.browse_s, sim.rng)
     sim.walk(customer, sim.scenario.room.door.name)

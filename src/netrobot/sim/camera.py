@@ -2,22 +2,38 @@
 
 Units: metres for world coordinates and depth, pixels for image coordinates, radians for yaw.
 
-Convention (the contract between the depth simulator and the tracking detector):
+Convention (the contract between the depth simulator and the tracking detector): the image is
+what a physical camera looking straight down records. Shown the usual way (row 0 at the top),
+a yaw-0 image looks like a plan drawn with +x to the right and +y up the page; as an array it
+is therefore *not* indexed ``[y, x]`` (rows run along -y).
 
-* The camera centre is at world ``(sensor.x, sensor.y, sensor.height_m)``; the optical axis
-  points straight down (world ``-z``).
-* Depth is the Kinect depth: the distance along the optical axis, so a point at height ``z``
-  has depth ``height_m - z`` wherever it is in the image (a flat floor has constant depth).
-* Pixel ``(u, v)`` is column ``u``, row ``v`` of an ``(height, width)`` array; integer values
-  are pixel centres and the principal point is the image centre
+* World frame: x, y on the floor, z up (right-handed). The camera centre is at world
+  ``(X, Y, H) = (sensor.x, sensor.y, sensor.height_m)``; the optical axis ``z_cam`` points
+  straight down (world ``-z``).
+* Depth is the Kinect depth ``d``: the distance along the optical axis, so a point at height
+  ``z`` has depth ``d = H - z`` wherever it is in the image (a flat floor has constant depth).
+* Pixel ``(u, v)`` is column ``u``, row ``v`` of an ``(height, width)`` array (row 0 at the
+  top); integer values are pixel centres and the principal point is the image centre
   ``cx = (width - 1) / 2``, ``cy = (height - 1) / 2``.
-* ``u`` grows along ``e_u = (cos yaw, sin yaw)`` (world +x rotated by yaw counter-clockwise)
-  and ``v`` grows along ``e_v = (-sin yaw, cos yaw)`` (world +y rotated by yaw). With yaw 0
-  the image is a top-down map: column = x, row = y. This is a mirror image of what a physical
-  camera would record (for a real downward camera with u along +x, v runs along -y); the
-  simulator defines the image this way so that image and floor plan share one handedness.
-* Hence ``x = X + a cos(yaw) - b sin(yaw)``, ``y = Y + a sin(yaw) + b cos(yaw)``,
-  ``z = height_m - depth`` with ``a = (u - cx) depth / fx`` and ``b = (v - cy) depth / fy``.
+* The camera frame is right-handed: ``x_cam`` (growing ``u``) is world ``e_u = (cos yaw,
+  sin yaw, 0)``, ``z_cam`` is ``(0, 0, -1)``, hence ``y_cam = z_cam x x_cam`` (growing ``v``)
+  is ``e_v = (sin yaw, -cos yaw, 0)``. At yaw 0, ``u`` increases along world ``+x`` and ``v``
+  along world ``-y`` (a person further into the room, at larger y, is at a *smaller* row).
+  Yaw turns the camera about the vertical, counter-clockwise seen from above: at yaw 90 deg,
+  ``u`` increases along world ``+y`` and ``v`` along world ``+x``.
+
+Pixel to world (``a``, ``b`` are metres along ``e_u``, ``e_v``)::
+
+    a = (u - cx) * d / fx          b = (v - cy) * d / fy
+    x = X + a * cos(yaw) + b * sin(yaw)
+    y = Y + a * sin(yaw) - b * cos(yaw)
+    z = H - d
+
+World to pixel::
+
+    d = H - z
+    u = cx + fx * ( (x - X) * cos(yaw) + (y - Y) * sin(yaw)) / d
+    v = cy + fy * ( (x - X) * sin(yaw) - (y - Y) * cos(yaw)) / d
 """
 
 from __future__ import annotations
@@ -70,7 +86,7 @@ class CameraModel:
         a = (np.asarray(u, dtype=np.float64) - self.cx) / self.fx
         b = (np.asarray(v, dtype=np.float64) - self.cy) / self.fy
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        return a * c - b * s, a * s + b * c
+        return a * c + b * s, a * s - b * c
 
     def pixel_to_world(self, u: ArrayLike, v: ArrayLike, depth_m: ArrayLike
                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -92,15 +108,16 @@ class CameraModel:
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         with np.errstate(divide="ignore", invalid="ignore"):
             u = self.cx + self.fx * (ox * c + oy * s) / d
-            v = self.cy + self.fy * (-ox * s + oy * c) / d
+            v = self.cy + self.fy * (ox * s - oy * c) / d
         return u, v, d
 
     def floor_footprint(self, z: float = 0.0) -> FloatArray:
         """World (x, y) of the image's outer corners at height ``z``: shape (4, 2), in image
-        order top-left, top-right, bottom-right, bottom-left (counter-clockwise on the floor
-        plan, thanks to the mirrored convention)."""
+        order bottom-left, bottom-right, top-right, top-left, which is counter-clockwise in
+        world x, y (as image rows grow along -y at yaw 0, see the module docstring).
+        At yaw 0 that is (min x, min y), (max x, min y), (max x, max y), (min x, max y)."""
         u = np.array([-0.5, self.width - 0.5, self.width - 0.5, -0.5])
-        v = np.array([-0.5, -0.5, self.height - 0.5, self.height - 0.5])
+        v = np.array([self.height - 0.5, self.height - 0.5, -0.5, -0.5])
         wx, wy, _ = self.pixel_to_world(u, v, np.full(4, self.height_m - z))
         return np.stack([wx, wy], axis=1)
 

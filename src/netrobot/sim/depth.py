@@ -2,8 +2,9 @@
 
 The scene is a floor at z = 0, the scenario's static boxes (counter, display tables, pillar),
 optionally the room's walls, and people (head, torso and legs ellipsoids) or robots (upright
-cylinders). Depth is the Kinect depth, the distance along the optical axis (see
-:mod:`netrobot.sim.camera` for the image convention); ``0`` means "no reading".
+cylinders). Depth is the Kinect depth, the distance along the optical axis; ``0`` means "no
+reading". Images are what a real downward camera records (at yaw 0, columns along world +x and
+rows along world -y): :mod:`netrobot.sim.camera` states the convention and its formulas.
 
 Speed is the design constraint (4 sensors x 30 fps on one core), so the static scene and its
 noise are rendered once at construction into a bank of noisy frames; each :meth:`render`
@@ -217,17 +218,12 @@ def _pixel_region(cam: CameraModel, bounds: Sequence[float], pad: int = 0) -> Re
     z1 = min(z1, cam.height_m - 1e-3)
     if z0 >= z1:
         return None
-    c, s = math.cos(cam.yaw_rad), math.sin(cam.yaw_rad)
-    us, vs = [], []
-    for x in (x0 - cam.x, x1 - cam.x):
-        for y in (y0 - cam.y, y1 - cam.y):
-            a, b = x * c + y * s, y * c - x * s
-            for z in (z0, z1):
-                d = cam.height_m - z
-                us.append(cam.cx + cam.fx * a / d)
-                vs.append(cam.cy + cam.fy * b / d)
-    c0, c1 = max(math.floor(min(us)) - pad, 0), min(math.ceil(max(us)) + 1 + pad, cam.width)
-    r0, r1 = max(math.floor(min(vs)) - pad, 0), min(math.ceil(max(vs)) + 1 + pad, cam.height)
+    xs, ys, zs = np.meshgrid([x0, x1], [y0, y1], [z0, z1], indexing="ij")
+    us, vs, _ = cam.world_to_pixel(xs.ravel(), ys.ravel(), zs.ravel())
+    c0 = max(math.floor(us.min()) - pad, 0)
+    c1 = min(math.ceil(us.max()) + 1 + pad, cam.width)
+    r0 = max(math.floor(vs.min()) - pad, 0)
+    r1 = min(math.ceil(vs.max()) + 1 + pad, cam.height)
     if r0 >= r1 or c0 >= c1:
         return None
     return slice(r0, r1), slice(c0, c1)

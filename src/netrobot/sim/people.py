@@ -55,10 +55,24 @@ class Person:
     sway_y: float = 0.0
 
     @classmethod
-    def draw(cls, pid: int, role: Role, x: float, y: float, behaviour: Behaviour,
-             rng: np.random.Generator) -> Person:
-        return cls(pid, role, draw(behaviour.body_height, rng), draw(behaviour.shoulder_width, rng),
-                   draw(behaviour.walk_speed, rng), x, y)
+    def draw(
+        cls,
+        pid: int,
+        role: Role,
+        x: float,
+        y: float,
+        behaviour: Behaviour,
+        rng: np.random.Generator,
+    ) -> Person:
+        return cls(
+            pid,
+            role,
+            draw(behaviour.body_height, rng),
+            draw(behaviour.shoulder_width, rng),
+            draw(behaviour.walk_speed, rng),
+            x,
+            y,
+        )
 
     @property
     def speed(self) -> float:
@@ -73,13 +87,22 @@ class Person:
         """Where a sensor sees the body: the centre plus standing sway."""
         return self.x + self.sway_x, self.y + self.sway_y
 
-    def walk_to(self, grid: FloorGrid, goal: tuple[float, float], *, place: str | None = None,
-                facing: float | None = None) -> None:
+    def walk_to(
+        self,
+        grid: FloorGrid,
+        goal: tuple[float, float],
+        *,
+        place: str | None = None,
+        facing: float | None = None,
+    ) -> None:
         """Plan a path to ``goal``; on arrival the person turns to ``facing`` (radians)."""
-        self.path = plan_path(grid, (self.x, self.y), goal)[1:]
-        self.destination = place
-        self.place = None
         self.facing_goal = facing
+        self.destination = place
+        if math.dist((self.x, self.y), goal) < ARRIVED_M and not self.path:
+            self.place = place  # already there: turning on the spot is no walk
+            return
+        self.path = plan_path(grid, (self.x, self.y), goal)[1:]
+        self.place = None
 
     def face(self, angle: float) -> None:
         self.facing_goal = angle
@@ -100,20 +123,23 @@ class Person:
             tx, ty = self.path[0]
             dist = math.hypot(tx - self.x, ty - self.y)
             final = len(self.path) == 1
-            if final and dist < ARRIVED_M and self.speed < 0.1:
+            if final and dist < ARRIVED_M and self.speed <= max_accel * dt:
                 self.x, self.y, self.vx, self.vy = tx, ty, 0.0, 0.0
                 self.path.clear()
                 self.place = self.destination
                 return
-            if not final and dist < WAYPOINT_REACHED_M:
+            if not final and dist < max(WAYPOINT_REACHED_M, self.speed * dt):
                 self.path.pop(0)
                 tx, ty = self.path[0]
                 dist = math.hypot(tx - self.x, ty - self.y)
-            remaining = dist + sum(math.dist(a, b) for a, b in zip(self.path, self.path[1:],
-                                                                   strict=False))
-            speed = min(self.walk_speed, 0.9 * math.sqrt(2 * max_accel * remaining))
-            want_vx, want_vy = (tx - self.x) / max(dist, 1e-9) * speed, (ty - self.y) / max(
-                dist, 1e-9) * speed
+            remaining = dist + sum(
+                math.dist(a, b) for a, b in zip(self.path, self.path[1:], strict=False)
+            )
+            speed = min(self.walk_speed, 0.9 * math.sqrt(2 * max_accel * remaining), remaining / dt)
+            want_vx, want_vy = (
+                (tx - self.x) / max(dist, 1e-9) * speed,
+                (ty - self.y) / max(dist, 1e-9) * speed,
+            )
         dvx, dvy = want_vx - self.vx, want_vy - self.vy
         dv = math.hypot(dvx, dvy)
         limit = max_accel * dt

@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from netrobot.errors import SimulationError
 from netrobot.messages import FormationKind, Role
 from netrobot.sim.asr import AsrErrorModel, Recognition, dialogue_vocabulary
 from netrobot.sim.navigation import FloorGrid
@@ -55,6 +56,7 @@ class TruthEvent:
     place_from: str | None = None
     place_to: str | None = None
     utterance: Utterance | None = None
+    style: str | None = None
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,7 @@ class Simulation:
     people: dict[int, Person] = field(default_factory=dict)
     formation: Formation = field(default_factory=lambda: Formation("none", None, (), 0.0))
     interaction_id: str | None = None
+    interaction_style: str | None = None
 
     def __post_init__(self) -> None:
         root = np.random.default_rng(self.seed)
@@ -122,8 +125,7 @@ class Simulation:
     # -- people ------------------------------------------------------------------------------
     def spawn(self, role: Role, place: str) -> Person:
         spot = self.scenario.places[place]
-        person = Person.draw(self._next_id, role, spot.x, spot.y, self.scenario.behaviour,
-                             self.rng)
+        person = Person.draw(self._next_id, role, spot.x, spot.y, self.scenario.behaviour, self.rng)
         person.heading = math.radians(spot.facing_deg)
         person.place = place
         self._next_id += 1
@@ -137,16 +139,27 @@ class Simulation:
         self.emit(person, "leave", place_from=person.place)
         person.present = False
         del self.people[person.id]
+        if person.id in self.formation.participants:
+            self.set_formation("none", None)
 
-    def walk(self, person: Person, place: str, xy: tuple[float, float] | None = None,
-             facing: float | None = None) -> None:
+    def walk(
+        self,
+        person: Person,
+        place: str,
+        xy: tuple[float, float] | None = None,
+        facing: float | None = None,
+    ) -> None:
         """Walk to a named place (or a spot ``xy`` that belongs to it)."""
         spot = self.scenario.places[place]
         goal = xy if xy is not None else (spot.x, spot.y)
-        origin = person.place
-        person.walk_to(self.grid, goal, place=place,
-                       facing=math.radians(spot.facing_deg) if facing is None else facing)
-        if person.path:
+        origin, was_walking = person.place, person.walking
+        person.walk_to(
+            self.grid,
+            goal,
+            place=place,
+            facing=math.radians(spot.facing_deg) if facing is None else facing,
+        )
+        if person.path and not was_walking:  # a new goal while walking is no new motion start
             self.emit(person, "motion_start", place_from=origin, place_to=place)
 
     def set_formation(self, kind: FormationKind, target: str | None, *people: Person) -> None:
@@ -162,8 +175,13 @@ class Simulation:
         utterance = Utterance(
             utterance_id=f"u{self.seed}-{self._utterances}",
             interaction_id=self.interaction_id or "",
-            speaker_id=person.id, role=person.role, true_text=text, intent=intent,
-            product=product, start_s=self.t, end_s=self.t + duration,
+            speaker_id=person.id,
+            role=person.role,
+            true_text=text,
+            intent=intent,
+            product=product,
+            start_s=self.t,
+            end_s=self.t + duration,
             tap_start_s=self.t - TAP_LEAD_S * float(self.rng.uniform(0.5, 1.5)),
             tap_end_s=self.t + duration + TAP_LEAD_S * float(self.rng.uniform(0.5, 1.5)),
             recognition=self.asr.recognise(text, self.asr_rng),
@@ -173,8 +191,17 @@ class Simulation:
         return duration
 
     def emit(self, person: Person, kind: EventKind, **fields: object) -> None:
-        self._events.append(TruthEvent(self.t, self.interaction_id or "", person.id,
-                                       person.role, kind, **fields))  # type: ignore[arg-type]
+        self._events.append(
+            TruthEvent(
+                self.t,
+                self.interaction_id or "",
+                person.id,
+                person.role,
+                kind,
+                style=self.interaction_style,
+                **fields,
+            )
+        )  # type: ignore[arg-type]
 
     # -- scripts and time --------------------------------------------------------------------
     def run_script(self, script: Script) -> None:
@@ -216,11 +243,32 @@ class Simulation:
         out = []
         for p in self.people.values():
             x, y = p.observed_xy
-            out.append(PersonSnapshot(p.id, p.role, x, y, p.vx, p.vy, p.heading, p.height_m,
-                                      p.shoulder_width_m, p.walking, self.t < p.speaking_until))
+            out.append(
+                PersonSnapshot(
+                    p.id,
+                    p.role,
+                    x,
+                    y,
+                    p.vx,
+                    p.vy,
+                    p.heading,
+                    p.height_m,
+                    p.shoulder_width_m,
+                    p.walking,
+                    self.t < p.speaking_until,
+                )
+            )
         return tuple(out)
 
-    def frames(self, *, max_s: float = math.inf) -> Iterator[Frame]:
-        """Step until every script has ended (or ``max_s`` seconds)."""
+    def frames(self, *, max_s: float = math.inf, stall_s: float = 900.0) -> Iterator[Frame]:
+        """Step until every script has ended (or ``max_s`` seconds); raise
+        :class:`SimulationError` when nothing at all happens for ``stall_s`` seconds."""
+        last_event = self.t
         while not self.idle and self.t < max_s:
-            yield self.step()
+            frame = self.step()
+            if frame.events:
+                last_event = frame.t_s
+            elif frame.t_s - last_event > stall_s:
+                stuck = {p.id: (round(p.x, 2), round(p.y, 2), p.path) for p in self.people.values()}
+                raise SimulationError(f"no event for {stall_s:.0f} s at t={self.t:.1f} s: {stuck}")
+            yield frame

@@ -1,0 +1,134 @@
+"""simulate: the camera-shop simulator, to MCAP (batch) or onto the live bus."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from netrobot.bus.session import SessionSettings, open_session
+from netrobot.cli.options import session_options, stop_event
+from netrobot.sim.scenario import builtin_scenarios, load_scenario
+
+
+@click.command()
+@click.option(
+    "--scenario",
+    default="camera-shop",
+    show_default=True,
+    help=f"A shipped scenario ({', '.join(builtin_scenarios())}) or a YAML file.",
+)
+@click.option(
+    "-n",
+    "--interactions",
+    type=int,
+    default=10,
+    show_default=True,
+    help="Customer visits to simulate.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same data.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path),
+    default=Path("recordings/simulated.mcap"),
+    show_default=True,
+    help="A .mcap file, or a directory (batch mode).",
+)
+@click.option(
+    "--depth/--no-depth",
+    default=False,
+    show_default=True,
+    help="Render ceiling depth frames (slower; ground-truth tracks are always there).",
+)
+@click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with depth).")
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also draw trajectories and stops over the floor plan to this PNG.",
+)
+@click.option("--live", is_flag=True, help="Publish on the bus instead of writing a file.")
+@click.option(
+    "--speed",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Live mode: times real time (0 = as fast as possible).",
+)
+@session_options()
+def simulate(
+    scenario: str,
+    interactions: int,
+    seed: int,
+    output: Path,
+    depth: bool,
+    rate_hz: float | None,
+    plot_path: Path | None,
+    live: bool,
+    speed: float,
+    settings: SessionSettings,
+) -> None:
+    """Simulate human-human camera-shop interactions with sensors, phones and ground truth.
+
+    Batch (default): write N interactions to MCAP with a progress bar. Live (--live):
+    publish depth frames, phone utterances and ground truth (netrobot/<site>/truth/**) on
+    the bus, as the real shop would.
+    """
+    shop = load_scenario(scenario)
+    if live:
+        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings)
+        return
+    from netrobot.sim.batch import simulate_to_mcap
+
+    result = simulate_to_mcap(
+        shop,
+        output,
+        interactions=interactions,
+        seed=seed,
+        depth=depth,
+        rate_hz=rate_hz,
+        keep_frames=plot_path is not None,
+    )
+    for path in result.paths:
+        click.echo(str(path))
+    click.echo(
+        f"{result.interactions} interactions, {result.simulated_s:.0f} s simulated, "
+        f"{result.samples} samples",
+        err=True,
+    )
+    if plot_path is not None:
+        from netrobot.sim.plot import plot_trajectories
+
+        click.echo(f"plot: {plot_trajectories(shop, result.frames, plot_path)}", err=True)
+
+
+def _run_live(
+    shop,
+    interactions: int,
+    seed: int,
+    depth: bool,
+    rate_hz: float | None,
+    speed: float,
+    settings: SessionSettings,
+) -> None:
+    from netrobot.sim.live import LiveSimulator
+
+    stop = stop_event()
+    with open_session(settings) as session:
+        simulator = LiveSimulator(
+            session,
+            shop,
+            interactions=interactions,
+            seed=seed,
+            depth=depth,
+            speed=speed,
+            rate_hz=rate_hz,
+        )
+        with simulator:
+            while not (stop.wait(0.2) or simulator.finished.is_set()):
+                pass
+        click.echo(f"published {simulator.counters['published']} samples", err=True)
+
+
+COMMANDS = [simulate]
