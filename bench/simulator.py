@@ -1,4 +1,6 @@
-"""Depth rendering benchmark: can one core simulate the shop's ceiling sensors in real time?
+"""Simulator benchmark: depth rendering on one core, and batch interactions per minute.
+
+Part 1, depth rendering: can one core simulate the shop's ceiling sensors in real time?
 
 Each of the scenario's sensors (``--scenario``, default the camera shop; ``phone-shop`` mixes
 Kinect v1 and v2) gets a :class:`netrobot.sim.depth.DepthRenderer` (default Kinect v2 noise,
@@ -12,6 +14,15 @@ Measured: ``render_ms_per_frame`` (mean wall time of one :meth:`render`), its p9
 30 fps sensors one core keeps up with (the target is at least 4). ``construct_ms`` is the
 one-off cost of building one renderer (static scene and noise bank).
 
+Baseline in the same run: ``copy_fps`` = full 512x424 uint16 frame copies per second (the
+least a renderer must do per frame), so ``render_fps_per_sensor / copy_fps`` compares across
+machines.
+
+Part 2, batch: ``netrobot simulate`` of ``--interactions`` (default 178, the reference
+paper's count) human-human interactions without depth into a temporary MCAP file:
+``interactions_per_min``. Baseline: the same seed simulated without encoding or writing
+(``sim_only_interactions_per_min``), so the cost of validation and recording shows.
+
 The last stdout line is one JSON object; progress goes to stderr.
 """
 
@@ -20,7 +31,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -93,9 +106,49 @@ def measure_render(seconds: float, scenario_name: str = "camera-shop", seed: int
     }
 
 
+def measure_copy(seconds: float = 1.0) -> float:
+    """Frames per second of a bare full-frame copy: the floor under any renderer."""
+    src = np.full((424, 512), 3000, np.uint16)
+    dst = np.empty_like(src)
+    n, deadline = 0, time.perf_counter() + seconds
+    start = time.perf_counter()
+    while time.perf_counter() < deadline:
+        np.copyto(dst, src)
+        n += 1
+    return n / (time.perf_counter() - start)
+
+
+def measure_batch(interactions: int, scenario_name: str, seed: int) -> dict[str, Any]:
+    """Interactions per minute written to MCAP, beside simulation alone."""
+    from netrobot.sim.batch import run_frames, simulate_to_mcap
+
+    scenario = load_scenario(scenario_name)
+    start = time.perf_counter()
+    _sim, frames = run_frames(scenario, interactions, seed, rate_hz=10.0)
+    for _ in frames:
+        pass
+    sim_only_s = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        result = simulate_to_mcap(scenario, Path(tmp) / "batch.mcap", interactions=interactions,
+                                  seed=seed, progress=True)
+        batch_s = time.perf_counter() - start
+        size = sum(p.stat().st_size for p in result.paths)
+    return {
+        "interactions": interactions,
+        "batch_s": round(batch_s, 2),
+        "interactions_per_min": round(interactions / batch_s * 60, 1),
+        "sim_only_interactions_per_min": round(interactions / sim_only_s * 60, 1),
+        "simulated_hours": round(result.simulated_s / 3600, 2),
+        "samples": result.samples,
+        "mcap_mb": round(size / 1e6, 1),
+    }
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=10.0, help="rendering time to measure")
+    p.add_argument("--interactions", type=int, default=178, help="batch interactions")
     p.add_argument("--scenario", default="camera-shop")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args(argv)
@@ -104,7 +157,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     print(f"rendering depth frames for {args.seconds:g} s ...", file=sys.stderr)
-    print(json.dumps(measure_render(args.seconds, args.scenario, args.seed)), flush=True)
+    result = measure_render(args.seconds, args.scenario, args.seed)
+    result["copy_fps"] = round(measure_copy(), 1)
+    result["render_vs_copy"] = round(result["render_fps_per_sensor"] / result["copy_fps"], 4)
+    print(f"simulating {args.interactions} interactions ...", file=sys.stderr)
+    result.update(measure_batch(args.interactions, args.scenario, args.seed))
+    print(json.dumps(result), flush=True)
 
 
 if __name__ == "__main__":
