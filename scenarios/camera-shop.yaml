@@ -1,5 +1,5 @@
 # The reference paper's camera shop: a door, a service counter and three camera displays
-# (Sony, Panasonic, Canon), under six ceiling Kinect v2 sensors at 3 m with overlapping views.
+# (Sony, Panasonic, Canon), under twelve ceiling Kinect v2 sensors at 3 m with overlapping views.
 # Coordinates: metres, x along the 6 m front wall (door side), y into the room; angles in degrees.
 name: camera-shop
 description: Camera shop of the reference study (door, service counter, Sony, Panasonic, Canon).
@@ -122,12 +122,20 @@ products:
       manual_controls: full manual controls with two dials
 
 sensors:
-  - {id: kinect-1, model: kinect_v2, x: 1.0, y: 1.15, height_m: 3.0, yaw_deg: 0}
-  - {id: kinect-2, model: kinect_v2, x: 3.0, y: 1.15, height_m: 3.0, yaw_deg: 0}
-  - {id: kinect-3, model: kinect_v2, x: 5.0, y: 1.15, height_m: 3.0, yaw_deg: 0}
-  - {id: kinect-4, model: kinect_v2, x: 1.0, y: 3.3, height_m: 3.0, yaw_deg: 0}
-  - {id: kinect-5, model: kinect_v2, x: 3.0, y: 3.3, height_m: 3.0, yaw_deg: 0}
-  - {id: kinect-6, model: kinect_v2, x: 5.0, y: 3.3, height_m: 3.0, yaw_deg: 0}
+  # 4 x 3 grid, 1.5 m apart: at head height (1.3 m below a sensor) one sees 1.8 x 1.5 m,
+  # so heads are covered everywhere with overlaps for hand-over between sensors.
+  - {id: kinect-1, model: kinect_v2, x: 0.75, y: 0.8, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-2, model: kinect_v2, x: 2.25, y: 0.8, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-3, model: kinect_v2, x: 3.75, y: 0.8, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-4, model: kinect_v2, x: 5.25, y: 0.8, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-5, model: kinect_v2, x: 0.75, y: 2.25, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-6, model: kinect_v2, x: 2.25, y: 2.25, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-7, model: kinect_v2, x: 3.75, y: 2.25, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-8, model: kinect_v2, x: 5.25, y: 2.25, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-9, model: kinect_v2, x: 0.75, y: 3.7, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-10, model: kinect_v2, x: 2.25, y: 3.7, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-11, model: kinect_v2, x: 3.75, y: 3.7, height_m: 3.0, yaw_deg: 0}
+  - {id: kinect-12, model: kinect_v2, x: 5.25, y: 3.7, height_m: 3.0, yaw_deg: 0}
 
 behaviour:
   proactive_share: 0.5
