@@ -1,0 +1,6 @@
+"""Detector service, one per ceiling sensor (same as ``netrobot detect --sensor ID``)."""
+
+from netrobot.cli.perception import detect
+
+if __name__ == "__main__":
+    detect(prog_name="detector")

@@ -1,0 +1,6 @@
+"""Tracker service, one per site (same as ``netrobot track``)."""
+
+from netrobot.cli.perception import track
+
+if __name__ == "__main__":
+    track(prog_name="tracker")

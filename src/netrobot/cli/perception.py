@@ -1,0 +1,114 @@
+"""detect, track, kinect, export-atc: ceiling-sensor perception on the bus."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import msgspec
+
+from netrobot import keys
+from netrobot.bus.session import SessionSettings, open_session
+from netrobot.cli.options import session_options, stop_event
+from netrobot.errors import ConfigError
+from netrobot.messages import PersonTrack
+from netrobot.sim.scenario import load_scenario
+
+scenario_option = click.option(
+    "--scenario", default="camera-shop", show_default=True,
+    help="Scenario (name or YAML file) whose sensors give the extrinsics.")
+
+
+def _sensor(scenario_name: str, sensor_id: str):
+    shop = load_scenario(scenario_name)
+    for sensor in shop.sensors:
+        if sensor.id == sensor_id:
+            return shop, sensor
+    known = ", ".join(s.id for s in shop.sensors)
+    raise ConfigError(f"no sensor {sensor_id!r} in scenario {shop.name!r}; known: {known}")
+
+
+def _run(service, stop) -> None:
+    with service:
+        stop.wait()
+
+
+@click.command()
+@click.option("--sensor", "sensor_id", required=True, help="Sensor id, e.g. kinect-1.")
+@scenario_option
+@session_options()
+def detect(sensor_id: str, scenario: str, settings: SessionSettings) -> None:
+    """Person detector for one ceiling sensor: depth frames in, detections out."""
+    import cv2
+
+    from netrobot.perception.detector import PersonDetector
+    from netrobot.perception.services import DetectorService
+    from netrobot.sim.camera import CameraModel
+
+    cv2.setNumThreads(1)  # one core per sensor: OpenCV's own threads only add contention
+    _, sensor = _sensor(scenario, sensor_id)
+    detector = PersonDetector(camera=CameraModel.from_sensor(sensor), sensor_id=sensor_id)
+    stop = stop_event()
+    with open_session(settings) as session:
+        _run(DetectorService(session, detector, sensor_id=sensor_id, site=settings.site), stop)
+
+
+@click.command()
+@session_options()
+def track(settings: SessionSettings) -> None:
+    """Multi-sensor tracker: detections of every sensor in, person tracks out."""
+    from netrobot.perception.services import TrackerService
+    from netrobot.perception.tracker import Tracker
+
+    stop = stop_event()
+    with open_session(settings) as session:
+        _run(TrackerService(session, Tracker(), site=settings.site), stop)
+
+
+@click.command()
+@click.option("--index", type=int, default=0, show_default=True, help="Kinect device index.")
+@click.option("--sensor", "sensor_id", required=True, help="Sensor id to publish as.")
+@session_options()
+def kinect(index: int, sensor_id: str, settings: SessionSettings) -> None:
+    """Publish a real Kinect v1's depth frames (needs libfreenect's 'freenect' module)."""
+    from netrobot.bus.pubsub import SamplePublisher
+    from netrobot.messages import DepthFrame
+    from netrobot.perception.kinect import kinect_frames
+
+    frames = kinect_frames(index)
+    stop = stop_event()
+    with open_session(settings) as session:
+        pub = SamplePublisher(session, keys.key("perception", "depth", sensor_id,
+                                                site=settings.site),
+                              DepthFrame.schema_name, source=sensor_id)
+        for stamp, depth in frames:
+            if stop.is_set():
+                break
+            pub.put_depth(DepthFrame(stamp_ns=stamp, frame_id=sensor_id, source=sensor_id, seq=0,
+                                     width=depth.shape[1], height=depth.shape[0]), depth)
+
+
+@click.command("export-atc")
+@click.argument("files", nargs=-1, required=True,
+                type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--truth", is_flag=True, help="Export simulator ground truth instead of tracks.")
+def export_atc(files: tuple[Path, ...], output: Path, truth: bool) -> None:
+    """Person tracks of recordings as ATC pedestrian-dataset CSV (time ms, id, x/y/z mm, ...)."""
+    from netrobot.perception.atc import write_atc_csv
+    from netrobot.perception.types import TrackEstimate
+    from netrobot.recording.reader import read_messages
+
+    kind = "truth" if truth else "perception"
+    decoder = msgspec.json.Decoder(PersonTrack)
+    rows = []
+    for msg in read_messages(files, topics=[f"{keys.ROOT}/*/{kind}/track/*"],
+                             include_invalid=False):
+        t = decoder.decode(msg.data)
+        rows.append(TrackEstimate(t.track_id, t.stamp_ns, t.x, t.y, t.vx, t.vy, t.height_m,
+                                  t.state, t.facing_angle_rad))
+    write_atc_csv(rows, output)
+    click.echo(f"{len(rows)} rows to {output}", err=True)
+
+
+COMMANDS = [detect, track, kinect, export_atc]

@@ -1,0 +1,125 @@
+"""Perception on the bus: depth frames -> detector service -> tracker service -> tracks."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from helpers import wait_until
+
+from netrobot import keys
+from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.errors import ConfigError
+from netrobot.messages import DepthFrame, PersonTrack
+from netrobot.perception.detector import PersonDetector
+from netrobot.perception.services import DetectorService, TrackerService
+from netrobot.perception.tracker import Tracker
+from netrobot.sim.camera import CameraModel
+from netrobot.sim.depth import DepthNoise, DepthRenderer, PersonPose
+from netrobot.sim.scenario import load_scenario
+
+SHOP = load_scenario("camera-shop")
+SENSOR = SHOP.sensors[5]
+SITE = "test"
+
+
+@pytest.fixture
+def pipeline(zenoh_peers):
+    camera_peer, service_peer, viewer_peer = zenoh_peers(3, site=SITE)
+    renderer = DepthRenderer(SHOP, SENSOR, seed=3, noise=DepthNoise(frame_drop=0.0))
+    detector = PersonDetector(camera=CameraModel.from_sensor(SENSOR), sensor_id=SENSOR.id)
+    while not detector.ready:
+        detector.learn_background(renderer.render([]))
+    tracks: list[PersonTrack] = []
+    subscribe_samples(viewer_peer, keys.kind_expr("perception", "track", site=SITE),
+                      lambda key, t: tracks.append(t))
+    det = DetectorService(service_peer, detector, sensor_id=SENSOR.id, site=SITE)
+    trk = TrackerService(service_peer, Tracker(), site=SITE)
+    with det, trk:
+        pub = SamplePublisher(camera_peer, keys.key("perception", "depth", SENSOR.id, site=SITE),
+                              DepthFrame.schema_name, source=SENSOR.id)
+        assert pub.wait_for_subscribers()
+        yield renderer, pub, camera_peer, det, trk, tracks
+
+
+def _send(renderer, pub, pose, n, t0=0.0):
+    for i in range(n):
+        pixels = renderer.render([pose] if pose else [])
+        stamp = 1_800_000_000 * 10**9 + round((t0 + i / 30) * 1e9)
+        pub.put_depth(DepthFrame(stamp_ns=stamp, frame_id=SENSOR.id, source=SENSOR.id, seq=0,
+                                 width=SENSOR.width, height=SENSOR.height), pixels)
+
+
+def test_a_person_under_a_sensor_becomes_a_confirmed_track_at_the_right_place(pipeline):
+    renderer, pub, *_, tracks = pipeline
+    pose = PersonPose(SENSOR.x + 0.2, SENSOR.y - 0.1, 0.0, 1.72, 0.44)
+    _send(renderer, pub, pose, 30)
+    wait_until(lambda: any(t.state == "confirmed" for t in tracks), what="confirmed track")
+    confirmed = [t for t in tracks if t.state == "confirmed"]
+    assert {t.track_id for t in confirmed} == {confirmed[0].track_id}
+    last = confirmed[-1]
+    assert math.dist((last.x, last.y), (pose.x, pose.y)) < 0.05
+    assert abs(last.height_m - 1.72) < 0.05
+
+
+def test_bad_frames_are_counted_and_the_service_goes_on(pipeline):
+    renderer, pub, camera_peer, det, _, tracks = pipeline
+    key = keys.key("perception", "depth", SENSOR.id, site=SITE)
+    header = DepthFrame(stamp_ns=1, frame_id=SENSOR.id, source=SENSOR.id, seq=0,
+                        width=SENSOR.width, height=SENSOR.height)
+    import msgspec
+
+    attachment = msgspec.json.encode(header)
+    garbage = np.full((SENSOR.height, SENSOR.width), 65535, np.uint16).tobytes()
+    bad = [(b"\x00" * 100, attachment),  # wrong size for the header
+           (garbage, attachment),  # every pixel far beyond range: not a depth image
+           (b"junk", None)]  # no header at all
+    for n, (payload, att) in enumerate(bad, start=1):
+        camera_peer.put(key, payload, encoding="application/octet-stream;netrobot.DepthFrame",
+                        attachment=att)
+        wait_until(lambda n=n: det.counters["invalid.schema"] == n, what=f"bad frame {n} counted")
+    _send(renderer, pub, PersonPose(SENSOR.x, SENSOR.y, 0.0, 1.7, 0.44), 20)
+    wait_until(lambda: any(t.state == "confirmed" for t in tracks), what="still tracking")
+
+
+def test_a_silent_sensor_degrades_tracks_instead_of_crashing(pipeline):
+    renderer, pub, _, det, trk, tracks = pipeline
+    pose = PersonPose(SENSOR.x, SENSOR.y, 0.0, 1.7, 0.44)
+    _send(renderer, pub, pose, 20)
+    wait_until(lambda: any(t.state == "confirmed" for t in tracks), what="confirmed")
+    first = next(t for t in tracks if t.state == "confirmed").track_id
+    _send(renderer, pub, None, 25, t0=20 / 30 + 0.8)  # the person vanishes (sensor sees nobody)
+    wait_until(lambda: any(t.state == "lost" for t in tracks), what="lost state")
+    _send(renderer, pub, pose, 15, t0=20 / 30 + 0.8 + 25 / 30)
+    wait_until(lambda: tracks[-1].state == "confirmed", what="re-acquired")
+    assert tracks[-1].track_id == first, "identity kept through a short gap"
+    assert det.counters["errors"] == 0 and trk.counters["updates"] > 0
+
+
+def test_kinect_without_freenect_is_a_clear_error():
+    pytest.importorskip("netrobot.perception.kinect")
+    try:
+        import freenect  # noqa: F401
+        pytest.skip("freenect is installed here")
+    except ImportError:
+        pass
+    from netrobot.perception.kinect import kinect_frames
+
+    with pytest.raises(ConfigError, match="freenect"):
+        next(kinect_frames(0))
+
+
+def test_export_atc_of_a_simulated_recording(tmp_path):
+    from netrobot.perception.atc import read_atc_csv
+    from netrobot.sim.batch import simulate_to_mcap
+
+    result = simulate_to_mcap(SHOP, tmp_path / "s.mcap", interactions=1, seed=1, progress=False)
+    out = tmp_path / "atc.csv"
+    proc = subprocess.run([sys.executable, "-m", "netrobot", "export-atc", *map(str, result.paths),
+                           "--truth", "-o", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = read_atc_csv(out)
+    assert len(rows) > 100
+    assert {r.person_id for r in rows} >= {1, 2}
+    assert all(0 <= r.x <= SHOP.room.width and 0 <= r.y <= SHOP.room.depth for r in rows)
