@@ -20,7 +20,7 @@ import zenoh
 from netrobot import codec, keys
 from netrobot.bus.pubsub import RawSample, SamplePublisher, to_raw
 from netrobot.errors import SampleError
-from netrobot.messages import DepthFrame, PersonDetection, PersonDetections, PersonTrack, RobotState
+from netrobot.messages import PersonDetection, PersonDetections, PersonTrack, RobotState
 from netrobot.perception.types import Detection, TrackEstimate
 from netrobot.service import Service
 
