@@ -43,7 +43,7 @@ def test_help_explains_every_command(command):
     result = CliRunner().invoke(cli, [command, "--help"])
     assert result.exit_code == 0
     assert len(result.output.splitlines()) > 3
-    if command not in ("info", "cat", "recover", "demo"):
+    if command not in ("info", "cat", "recover", "demo", "export-atc"):  # no session
         for flag in ("--connect", "--listen", "--mode", "--site", "--config"):
             assert flag in result.output, (command, flag)
 

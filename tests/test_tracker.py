@@ -171,7 +171,8 @@ def track_frames(
         else:
             out = tracker.update(flat(seen), stamp(f.t_s))
         costs.append(time.perf_counter() - t0)
-        gt.append({p.id: (p.x, p.y) for p in f.people})
+        late = (out[0].stamp_ns - stamp(f.t_s)) * 1e-9 if out else 0.0  # the last call's stamp
+        gt.append({p.id: (p.x + p.vx * late, p.y + p.vy * late) for p in f.people})
         outs.append(out)
     return gt, outs, costs
 
@@ -617,6 +618,11 @@ def test_gtsam_smoother_matches_the_kalman_filter_and_smooths_with_lag():
                      [h for h, s in zip(confirmed(kalman), stamps, strict=True) if s in lagged])
     smooth = clear_mot([g for g, _ in pairs], [h for _, h in pairs])
     assert smooth.rmse_m < 0.85 * filt.rmse_m
+    # one call per unsynchronised sensor frame (a few ms apart) works too
+    offsets = [k * 0.0025 for k in range(len(TWELVE_SENSORS))]
+    gt, outs, _ = track_frames(frames[:60], seed=3, per_sensor=True, offsets_s=offsets,
+                               tracker=Tracker(smoother="gtsam"))
+    assert clear_mot(gt[10:], confirmed(outs)[10:]).mota > 0.95
 
 
 def test_reset_and_parameter_checks():
@@ -633,4 +639,22 @@ def test_reset_and_parameter_checks():
     assert len(out) == 1 and out[0].stamp_ns == stamp(1.0)
     with pytest.raises(ValueError):
         Tracker(smoother="rts")  # type: ignore[arg-type]
+
+
+def test_malformed_detections_are_ignored_or_repaired():
+    tracker = Tracker()
+    good = (SIGMA**2, 0.0, 0.0, SIGMA**2)
+    for n in range(5):
+        st = stamp(n * DT)
+        out = tracker.update([
+            Detection("s1", st, 2.0, 2.0, 1.7, good, 0.9),
+            Detection("s2", st, math.nan, 2.0, 1.7, good, 0.9),  # no position: ignored
+            Detection("s3", st, 4.0, 1.0, math.nan, (0.0, 0.0, 0.0, 0.0), 0.9),  # repaired
+            Detection("s4", st, 1.0, 3.0, 1.6, (1e-4, 5e-4, 5e-4, 1e-4), 0.9),  # not pos. def.
+            Detection("s5", 0, 3.0, 3.0, 1.6, good, 0.9),  # a stamp from 1970: lag clipped
+        ], st)
+    assert len(out) == 4
+    assert all(t.state == "confirmed" and math.isfinite(t.x) for t in out)
+    assert {round(t.x) for t in out} == {2, 4, 1, 3}
+    assert math.isnan(next(t for t in out if round(t.x) == 4).height_m)
 

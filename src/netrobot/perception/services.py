@@ -138,11 +138,14 @@ class DetectorService(_Worker):
 
 
 def track_message(track: TrackEstimate, source: str) -> PersonTrack:
-    speed = float(np.hypot(track.vx, track.vy))
+    # The tracker holds the motion angle while a person stands; recomputing it from a
+    # near-zero velocity would make it jump.
+    speed = getattr(track, "speed_mps", float(np.hypot(track.vx, track.vy)))
+    angle = getattr(track, "motion_angle_rad", float(np.arctan2(track.vy, track.vx)))
     return PersonTrack(
         stamp_ns=track.stamp_ns, frame_id="world", source=source, seq=0,
         track_id=track.track_id, x=track.x, y=track.y, vx=track.vx, vy=track.vy, speed=speed,
-        motion_angle_rad=float(np.arctan2(track.vy, track.vx)), height_m=track.height_m,
+        motion_angle_rad=angle, height_m=track.height_m,
         state=track.state, facing_angle_rad=track.facing_rad,
         role="robot" if track.label else "unknown")
 

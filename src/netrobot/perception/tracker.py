@@ -1,65 +1,84 @@
 """Multi-sensor person tracker: ceiling detections in, one fused track per person out.
 
-Each :meth:`Tracker.update` takes the detections of one time step (from any number of
-sensors; batching the sensors' frames of one 33 ms tick is cheapest, one call per sensor
-frame works too) and returns every track at that stamp. Per step:
+:meth:`Tracker.update` takes the detections seen around one stamp, from any number of
+sensors, and returns every track at that stamp. Batching the sensors' frames of one 33 ms
+tick into one call is cheapest; one call per sensor frame (what a bus service receives,
+unsynchronised sensors) gives the same tracks: hits, misses and ages are counted in time,
+not in calls. Per call:
 
 1. **Fuse overlaps.** Detections from *different* sensors closer than ``merge_radius_m``
-   (complete linkage, at most one detection per sensor in a group) are one person: they are
-   merged by information-weighted mean, so an overlap never births two tracks. Two
-   detections of the *same* sensor are never merged: that is how people 40 cm apart stay
-   two people.
-2. **Predict** every track with a constant-velocity Kalman model, white-acceleration process
-   noise ``sigma_accel`` (people in the simulator accelerate at <= 0.8 m/s^2). A lost track's
-   velocity decays (``coast_tau_s``): people who vanish under a sensor gap or behind a shelf
-   usually stop soon, so the guess stays near where they were last seen.
-3. **Gate and assign.** A pair is allowed when its Mahalanobis distance is below
-   ``gate_chi2`` (chi-square, 2 dof) *and* it is within a Euclidean gate that grows with the
-   time since the track's last hit; the assignment is the Hungarian optimum
+   (complete linkage, at most one detection per sensor in a group) are one person, merged
+   by information-weighted mean, so an overlap never births two tracks. Two detections of
+   the *same* sensor are never merged: that is how people 40 cm apart stay two people.
+2. **Predict** with a constant-velocity Kalman model (state x, y, vx, vy) and continuous
+   white-acceleration noise of density ``sigma_accel**2`` (m^2/s^3; the default 0.15 is,
+   per 30 fps frame, a white acceleration of 0.8 m/s^2, what simulated people reach; tuned
+   on the simulated shop, it also gave the lowest velocity error). The density is raised
+   while a track's normalised innovations run above the expected 2 (up to
+   ``max_noise_boost`` times: a sudden stop or turn), and set to ``coast_sigma_accel**2`` for
+   a track unseen for ``coast_after_s``: unseen, people move as they like. A lost track's
+   velocity decays (``coast_tau_s``): people who vanish usually stop soon.
+3. **Gate and assign.** A pair is allowed when its squared Mahalanobis distance is below
+   ``gate_chi2`` (chi-square, 2 dof, 99 %) or its distance is below ``min_gate_m`` (at 99 %
+   one true detection in a hundred falls outside: the floor keeps a slightly lagging track
+   from losing its person), and in any case within a Euclidean gate growing with the time
+   since the last hit. The assignment is the Hungarian optimum
    (``scipy.optimize.linear_sum_assignment``) of the Gaussian negative log-likelihood
-   ``d^2 + ln det S``. The log-determinant matters: with plain ``d^2`` a lost track with a
-   huge covariance would steal the detections of a confirmed neighbour.
+   ``d^2 + ln det S``, first for tentative and confirmed tracks, then for lost tracks on
+   the detections left: a lost track's wide gate must not take a detection from the track
+   that is following that person (measured: one identity switch in 17 person-minutes
+   without this cascade, none with it).
 4. **Update, birth, death.** Kalman update of the assigned tracks. An unassigned detection
-   starts a *tentative* track unless it is within ``min_separation_m`` of a track updated in
-   this step (two heads cannot be closer than that; a second blob there is a split or a
-   mis-fused view of the same person). Tentative -> *confirmed* after ``confirm_hits`` hits
-   with no gap longer than ``tentative_timeout_s`` (at 30 fps: 3 hits, two misses kill it,
-   so a single false positive is never confirmed). Confirmed -> *lost* after
-   ``lost_after_s`` without a hit; lost tracks are still predicted with a growing
-   covariance and are re-acquired by the gate with their old id (short occlusions and gaps
-   between sensor footprints), and deleted ``delete_after_s`` later.
-5. **Per-track outputs**: speed, motion angle (``atan2(vy, vx)`` while faster than
-   ``moving_speed_mps``, else the last value), facing (the detection's body axis is
-   ambiguous by pi; the candidate nearer the motion direction is taken while walking, the
-   one nearer the previous facing otherwise; ``None`` until first resolved by walking),
-   height (running mean of head heights), state, and a label for tracks that carry an
-   agent's self-published pose (``known_poses``: the robot is seen by the ceiling too).
+   starts a *tentative* track unless it is within ``min_separation_m`` of a track that is
+   not lost (two heads are never that close; a second blob there is a split or mis-fused
+   view of the same person). Tentative -> *confirmed* after ``confirm_hits`` hits at
+   distinct times (``hit_interval_s`` apart: several sensors seeing one instant are one
+   hit) with no gap over ``tentative_timeout_s`` (at 30 fps: 3 frames; two missed frames
+   kill it, so a single false positive is never confirmed). Confirmed -> *lost* after
+   ``lost_after_s`` without a hit, or at once when a seen track comes within
+   ``min_separation_m`` of it while it coasts; a lost track is still predicted, with a growing
+   covariance, and re-acquired by the gate with its old id (occlusions, gaps between
+   sensor footprints); it is deleted ``delete_after_s`` later.
+5. **Outputs** (:class:`TrackedPerson`, a :class:`~netrobot.perception.types.TrackEstimate`
+   with speed and motion angle): the motion angle is ``atan2(vy, vx)`` while walking;
+   between ``moving_speed_mps`` and ``motion_full_speed_mps`` it only moves part way towards
+   it, below it is held (the direction of a small velocity estimate is noise). Facing: the
+   detection's body axis is ambiguous by pi; while walking the candidate nearer the motion
+   direction is taken, standing the one nearer the previous facing; ``None`` until first
+   resolved by walking. Height: running mean of head heights. ``label``: the name of a
+   self-published pose (``known_poses``, e.g. the robot's) within ``label_radius_m``;
+   it sticks to the track id.
 
 Smoothing: Kalman (default) or gtsam
 ------------------------------------
-``smoother="gtsam"`` additionally feeds the same factors (constant-velocity between
-factors with the same process noise, position measurements, the same birth prior) into a
-gtsam fixed-lag smoother (``BatchFixedLagSmoother`` or ``IncrementalFixedLagSmoother``) and
-reports its estimates; ``smoothed_`` then holds the fixed-lag estimates ``lag_s`` behind.
-The model is linear-Gaussian, so the smoother's estimate of the *newest* state is exactly
-the Kalman filter's (both are the same posterior); a smoother only improves estimates it
-is allowed to revise after the fact, i.e. with latency. Measured on a 2-minute simulated
-scene (10 people, six overlapping sensors at 30 fps, 2.5 cm detection noise, 5 % misses,
-0.5 % false positives; see ``tests/test_tracker.py``) on one core of the dev machine:
+``smoother="gtsam"`` also feeds the same model into a gtsam fixed-lag smoother
+(``BatchFixedLagSmoother`` or ``IncrementalFixedLagSmoother``): per track and step a
+state vector, a constant-velocity factor with the same process noise, the assigned
+position measurement and the same birth prior; the outputs are then the smoother's, and
+``smoothed_`` holds each track's smoothed state ``lag_s`` ago. The model is linear-Gaussian,
+so the smoother's estimate of the *newest* state is the Kalman filter's (the same
+posterior): smoothing only improves estimates it may revise afterwards, i.e. with latency.
+Measured on 40 s of the 10-person scene of ``tests/test_tracker.py`` (8.8 people on
+average, twelve overlapping sensors, 2.5 cm noise, 5 % misses, 0.5 % false positives),
+one call per 30 fps time step, on one core of the development machine:
 
-================================  ==========  ==============  ====================
-                                   RMSE (m)    ms per update   real time, 1 core
-================================  ==========  ==============  ====================
-Kalman (numpy), default              0.0139      0.25           yes
-gtsam batch, newest state            0.0139      9.9            no
-gtsam iSAM2, newest state            0.0139      5.3            no
-gtsam, 0.3 s lag (offline use)       0.0117      (same)         latency 0.3 s
-================================  ==========  ==============  ====================
+==============================  ==========  ======================  ======================
+estimate                         RMSE (m)    ms per update (p99)     usable
+==============================  ==========  ======================  ======================
+Kalman (numpy), the default      0.0130      0.5 (0.9)               real time
+gtsam iSAM2, newest state        0.0130      1.7 - 2.8 (3.3 - 5.2)   batched updates only
+gtsam batch, newest state        0.0130      5.3 - 6.6 (14 - 19)     no
+gtsam, state 0.3 s ago           0.0072      as above                offline, 0.3 s late
+==============================  ==========  ======================  ======================
 
-The gtsam newest-state estimates equal the Kalman ones to ~1e-9 m; the lagged estimates
-are 16 % better but 0.3 s late, and every gtsam variant costs more per update than the
-whole 1 ms budget per frame at 4 sensors x 30 fps. So the real-time default is the
-Kalman filter; the gtsam smoother is kept for offline exports that can afford the lag.
+gtsam times include the Kalman filter, which still gates; the ranges are two runs on a
+shared machine. The gtsam newest-state estimates equal the Kalman ones to 1e-8 m, so
+for real time gtsam adds only cost: 3-5x the filter's, i.e. at 4 sensors x 30 fps batched
+0.4-0.7 ms per sensor frame for iSAM2 (0.13 for the filter) against the budget of "well
+under 1 ms", and with one update per sensor frame (the bus service) each call adds a
+state per track: 1.6 ms per call, 19 ms per tick of 12 sensors (the filter: 0.3 and
+3.6). The lagged estimates are 45 % more accurate but 0.3 s late. So the real-time default
+is the Kalman filter; the gtsam smoother serves offline exports that can afford the lag.
 """
 
 from __future__ import annotations
@@ -206,14 +225,37 @@ class _Fused:
 class Tracker:
     """Streaming multi-target tracker (see the module docstring for the algorithm).
 
-    State lives in the attributes ending in ``_``: one row per track in ``x_`` (x, y, vx, vy)
-    and ``p_`` (4x4 covariance) and parallel arrays for the bookkeeping.
+    Parameters (SI units; the defaults are tuned on the simulated shop at 30 fps):
+
+    - fusion: ``merge_radius_m``; every detection's variances are floored at
+      ``min_sigma_m**2``, and its capture-time lag behind the update stamp clipped to
+      ``max_lag_s``; calls less than ``same_instant_s`` after the last are at its stamp.
+    - motion model: ``sigma_accel`` (white-acceleration density, m/s^1.5), raised by up to
+      ``max_noise_boost`` x while the normalised innovations (running mean, weight
+      ``adapt_alpha``) exceed 2; ``coast_sigma_accel`` once unseen for ``coast_after_s``;
+      ``coast_tau_s`` velocity decay of lost tracks; ``init_speed_sigma`` for new tracks.
+    - gating: ``gate_chi2``, ``min_gate_m``; Euclidean ``gate_m`` growing at
+      ``max_speed_mps`` with the time unseen, up to ``max_gate_m``.
+    - life cycle: ``confirm_hits``, ``hit_interval_s``, ``tentative_timeout_s``,
+      ``lost_after_s``, ``delete_after_s``, ``min_separation_m``.
+    - outputs: ``moving_speed_mps``, ``motion_full_speed_mps`` (motion angle),
+      ``facing_walk_speed_mps``, ``facing_alpha`` (facing), ``height_alpha``,
+      ``label_radius_m``.
+    - ``smoother``: ``"kalman"`` or ``"gtsam"`` (with ``lag_s`` and ``gtsam_solver``
+      ``"isam2"`` or ``"batch"``).
+
+    State lives in the attributes ending in ``_``: one row per track, in id order, in ``x_``
+    (x, y, vx, vy), ``p_`` (4x4 covariance) and parallel arrays for the bookkeeping;
+    ``labels_`` maps a known pose's name to its track id. Not thread-safe.
     """
 
     def __init__(
         self,
         *,
         merge_radius_m: float = 0.25,
+        min_sigma_m: float = 0.005,
+        max_lag_s: float = 0.2,
+        same_instant_s: float = 0.005,
         sigma_accel: float = 0.15,
         coast_sigma_accel: float = 1.0,
         coast_after_s: float = 0.07,
@@ -240,11 +282,14 @@ class Tracker:
         label_radius_m: float = 0.5,
         smoother: SmootherKind = "kalman",
         lag_s: float = 0.3,
-        gtsam_solver: GtsamSolver = "batch",
+        gtsam_solver: GtsamSolver = "isam2",
     ) -> None:
         if smoother not in ("kalman", "gtsam"):
             raise ValueError(f"smoother must be 'kalman' or 'gtsam', not {smoother!r}")
         self.merge_radius_m = merge_radius_m
+        self.min_sigma_m = min_sigma_m
+        self.max_lag_s = max_lag_s
+        self.same_instant_s = same_instant_s
         self.sigma_accel = sigma_accel
         self.coast_sigma_accel = coast_sigma_accel
         self.coast_after_s = coast_after_s
@@ -303,8 +348,7 @@ class Tracker:
 
     def _keep(self, mask: NDArray[np.bool_]) -> None:
         for name in ("x_", "p_", "ids_", "status_", "hits_", "last_hit_ns_", "last_count_ns_",
-                     "height_", "nis_",
-                     "motion_angle_", "facing_"):
+                     "height_", "nis_", "motion_angle_", "facing_"):
             setattr(self, name, getattr(self, name)[mask])
 
     # -- the step --------------------------------------------------------------------------
@@ -317,12 +361,15 @@ class Tracker:
     ) -> list[TrackedPerson]:
         """Advance to ``stamp_ns`` with the detections seen around it; every track out.
 
-        A stamp older than the last one is processed at the last stamp (its detections are
-        moved forward along their track's velocity), so late frames do no harm.
+        A stamp older than the last one, or newer by less than ``same_instant_s``, is
+        processed at the last stamp (its detections moved along their track's velocity by
+        the difference): late frames do no harm, and the frames of unsynchronised sensors a
+        few ms apart do not each advance the model by a sliver of time.
         """
         if self.stamp_ns_ is None:
             self.stamp_ns_ = stamp_ns
-        stamp_ns = max(stamp_ns, self.stamp_ns_)
+        if stamp_ns < self.stamp_ns_ + self.same_instant_s * 1e9:
+            stamp_ns = self.stamp_ns_
         dt = (stamp_ns - self.stamp_ns_) * 1e-9
         self.stamp_ns_ = stamp_ns
 
@@ -381,6 +428,20 @@ class Tracker:
             ],
             dtype=np.float64,
         )
+        good = np.isfinite(table[:, :7]).all(axis=1)
+        if not good.all():  # no position, covariance or time: ignored
+            detections = [d for d, ok in zip(detections, good.tolist(), strict=True) if ok]
+            table, m = table[good], int(good.sum())
+            if m == 0:
+                return self._fuse([], stamp_ns)
+        # a valid covariance: variances at least min_sigma_m^2 (a detector's over-confidence
+        # must not freeze a track), symmetric, positive definite
+        floor = self.min_sigma_m**2
+        table[:, 2] = np.maximum(table[:, 2], floor)
+        table[:, 5] = np.maximum(table[:, 5], floor)
+        bound = 0.99 * np.sqrt(table[:, 2] * table[:, 5])
+        table[:, 3] = table[:, 4] = np.clip(0.5 * (table[:, 3] + table[:, 4]), -bound, bound)
+        table[:, 6] = np.clip(table[:, 6], -self.max_lag_s, self.max_lag_s)
         z, r = table[:, 0:2], table[:, 2:6].reshape(m, 2, 2)
         lag, height, axis = table[:, 6], table[:, 7], table[:, 8]
         if m == 1:
@@ -475,8 +536,9 @@ class Tracker:
         ready = self.hits_[rows] >= self.confirm_hits
         promote = (status == LOST) | ((status == TENTATIVE) & ready)
         self.status_[rows[promote]] = CONFIRMED
-        h = fused.height[cols]
-        self.height_[rows] += self.height_alpha * (h - self.height_[rows])
+        h, cur = fused.height[cols], self.height_[rows]
+        self.height_[rows] = np.where(
+            np.isnan(cur), h, np.where(np.isnan(h), cur, cur + self.height_alpha * (h - cur)))
         axis = fused.axis[cols]
         for row, ax in zip(rows[~np.isnan(axis)].tolist(), axis[~np.isnan(axis)].tolist(),
                            strict=True):
@@ -546,6 +608,14 @@ class Tracker:
         since = (stamp_ns - self.last_hit_ns_) * 1e-9
         status = self.status_
         self.status_[(status == CONFIRMED) & (since > self.lost_after_s)] = LOST
+        # a coasting track that a seen track walks over has lost its person: two heads are
+        # never that close (in the simulator: someone left by the door where the next goes)
+        coasting = np.nonzero((status == CONFIRMED) & (since > self.coast_after_s))[0]
+        seen = np.nonzero(since <= 0)[0]
+        if len(coasting) and len(seen):
+            d = self.x_[coasting, None, :2] - self.x_[None, seen, :2]
+            near = (d[..., 0] ** 2 + d[..., 1] ** 2 < self.min_separation_m**2).any(axis=1)
+            self.status_[coasting[near]] = LOST
         dead = ((status == TENTATIVE) & (since > self.tentative_timeout_s)) | (
             (status == LOST) & (since > self.lost_after_s + self.delete_after_s)
         )
