@@ -5,8 +5,8 @@ customer-shopkeeper interaction plus browsers), rendered with Kinect noise and f
 
 - Accuracy (offline, no bus): CLEAR MOT against ground truth with a 0.3 m match radius:
   ``mota``, ``rmse_m``, ``id_switches_per_10_person_min``; ``duplicate_tracks`` = confirmed
-  tracks that shadow a person another track already follows (what sensor overlaps cause
-  when fusion fails); ``close_pairs_detected`` of ``close_pairs_total`` = pairs of people
+  tracks that shadow a person (with nobody else within 0.6 m) whom another track already
+  follows (what sensor overlaps cause when fusion fails); ``close_pairs_detected`` of ``close_pairs_total`` = pairs of people
   standing 40 cm apart (under a sensor and in an overlap) where both are tracked.
 - Cost: ``cpu_ms_per_frame`` = detector + tracker time per sensor frame on this thread, and
   ``sensors_per_core_at_30fps`` = 1000 / (30 x that).
@@ -112,7 +112,9 @@ def track_offline(scenario: Scenario, frames, seed: int) -> dict[str, Any]:
         gt = {p.id: (p.x, p.y) for p in frame.people}
         gt_frames.append(gt)
         hyp_frames.append(confirmed)
-        for xy in gt.values():
+        for gid, xy in gt.items():
+            if any(math.dist(xy, other) < 0.6 for oid, other in gt.items() if oid != gid):
+                continue  # two real people close together are not a duplicate
             near = sorted((math.dist(xy, h), tid) for tid, h in confirmed.items())
             duplicates.update(tid for d, tid in near[1:] if d < 0.3)
     mot = clear_mot(gt_frames, hyp_frames, 0.3)

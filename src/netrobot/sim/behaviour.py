@@ -104,7 +104,7 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
         yield from _turn(sim, shopkeeper, _pick(rng, dialogue.greetings), "greeting")
     for display in visits:
         product = display.product
-        sim.walk(customer, product)
+        sim.walk(customer, product, xy=free_spot_near(sim, product, customer))
         if engaged:
             yield from _go_present(sim, shopkeeper, customer, display)
         yield _arrived(customer)
@@ -187,7 +187,8 @@ def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool)
         yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
         yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
     door = sim.scenario.room.door
-    sim.walk(customer, door.name, facing=math.radians(door.facing_deg) + math.pi)
+    sim.walk(customer, door.name, xy=free_spot_near(sim, door.name, customer),
+             facing=math.radians(door.facing_deg) + math.pi)
     sim.set_formation("waiting", None, customer, shopkeeper)
     if shopkeeper.place != sim.scenario.room.shopkeeper_home.name:
         sim.walk(shopkeeper, sim.scenario.room.shopkeeper_home.name)
@@ -237,6 +238,7 @@ def browser(sim: Simulation, visits: int = 2) -> Script:
         sim.walk(customer, place, xy=free_spot_near(sim, place, customer))
         yield _arrived(customer)
         yield draw(sim.scenario.behaviour.browse_s, sim.rng)
-    sim.walk(customer, sim.scenario.room.door.name)
+    door = sim.scenario.room.door.name
+    sim.walk(customer, door, xy=free_spot_near(sim, door, customer))
     yield _arrived(customer)
     sim.remove(customer)
