@@ -7,7 +7,8 @@ customer-shopkeeper interaction plus browsers), rendered with Kinect noise and f
   ``mota``, ``rmse_m``, ``id_switches_per_10_person_min``; ``duplicate_tracks`` = confirmed
   tracks that shadow a person (with nobody else within 0.6 m) whom another track already
   follows (what sensor overlaps cause when fusion fails); ``close_pairs_detected`` of
-  ``close_pairs_total`` = pairs of people standing 40 cm apart (under a sensor and in an overlap) where both are tracked.
+  ``close_pairs_total`` = pairs of people standing 40 cm apart (under a sensor and in an
+  overlap) where both are tracked.
 - Cost: ``cpu_ms_per_frame`` = detector + tracker time per sensor frame on this thread, and
   ``sensors_per_core_at_30fps`` = 1000 / (30 x that).
 - Latency over the bus: depth frames published on a loopback Zenoh peer, a DetectorService
