@@ -56,6 +56,14 @@ def _publish_mixed(session, n: int = 50) -> int:
     return count
 
 
+def _robot_state_publisher(session) -> SamplePublisher:
+    """A robot-state publisher that already reaches a subscriber."""
+    pub = SamplePublisher(session, keys.key("robot", "state", "r", site=SITE),
+                          m.RobotState.schema_name, source="r")
+    assert pub.wait_for_subscribers()
+    return pub
+
+
 def _samples(paths, exclude_health=True):
     return [
         (msg.topic, msg.wire())
@@ -181,13 +189,7 @@ def test_queue_overflow_drops_are_counted_reported_and_written(zenoh_peers, tmp_
     recorder = Recorder(recorder_peer, config, site=SITE)
     with recorder:
         wait_until(lambda: recorder._subscribers, what="subscription")
-        pub = SamplePublisher(
-            publisher_peer,
-            keys.key("robot", "state", "r", site=SITE),
-            m.RobotState.schema_name,
-            source="r",
-        )
-        assert pub.wait_for_subscribers()
+        pub = _robot_state_publisher(publisher_peer)
         for _ in range(3000):
             pub.put(EXAMPLES["netrobot.RobotState"])
         wait_until(lambda: recorder.counters["received"] + recorder.counters["dropped"] >= 3000)
@@ -214,13 +216,7 @@ def test_stop_while_samples_arrive_loses_nothing(zenoh_peers, tmp_path):
     )
     recorder.start()
     wait_until(lambda: recorder._subscribers, what="subscription")
-    pub = SamplePublisher(
-        publisher_peer,
-        keys.key("robot", "state", "r", site=SITE),
-        m.RobotState.schema_name,
-        source="r",
-    )
-    assert pub.wait_for_subscribers()
+    pub = _robot_state_publisher(publisher_peer)
     stop = threading.Event()
 
     def flood():

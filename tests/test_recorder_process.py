@@ -46,17 +46,18 @@ def _start_recorder(endpoint: str, output, *extra: str) -> subprocess.Popen:
     )
 
 
+def _wait_for_recorder(session) -> None:
+    wait_until(lambda: live_services(session, SITE, timeout=0.5), timeout=20,
+               what="recorder process liveliness")
+
+
 def test_kill_9_then_recover_loses_at_most_about_one_second(tmp_path):
     endpoint = loopback_endpoint()
     output = tmp_path / "crash.mcap"
     proc = _start_recorder(endpoint, output)
     try:
         with open_session(SessionSettings(connect=(endpoint,), site=SITE)) as session:
-            wait_until(
-                lambda: live_services(session, SITE, timeout=0.5),
-                timeout=20,
-                what="recorder process liveliness",
-            )
+            _wait_for_recorder(session)
             pub = SamplePublisher(
                 session,
                 keys.key("perception", "track", 1, site=SITE),
@@ -95,11 +96,7 @@ def test_sigterm_finishes_an_indexed_file(tmp_path):
     output = tmp_path / "clean.mcap"
     proc = _start_recorder(endpoint, output)
     with open_session(SessionSettings(connect=(endpoint,), site=SITE)) as session:
-        wait_until(
-            lambda: live_services(session, SITE, timeout=0.5),
-            timeout=20,
-            what="recorder process liveliness",
-        )
+        _wait_for_recorder(session)
         pub = SamplePublisher(
             session,
             keys.key("robot", "state", "robot-1", site=SITE),
