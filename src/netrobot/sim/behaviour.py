@@ -47,7 +47,9 @@ def present_spot(
     for side in (1.0, -1.0):
         x = view.x - side * fy * PRESENT_SIDE_M + fx * PRESENT_FORWARD_M
         y = view.y + side * fx * PRESENT_SIDE_M + fy * PRESENT_FORWARD_M
-        blocked = not sim.grid.is_free(x, y)
+        crowded = any(math.dist((p.x, p.y), (x, y)) < 0.5 for p in sim.people.values()
+                      if p is not shopkeeper)
+        blocked = (not sim.grid.is_free(x, y)) + crowded
         candidates.append((blocked, math.hypot(x - shopkeeper.x, y - shopkeeper.y), (x, y)))
     _, _, (x, y) = min(candidates)
     mid_x, mid_y = (view.x + table.x) / 2, (view.y + table.y) / 2
@@ -222,11 +224,17 @@ def free_spot_near(sim: Simulation, place: str, person: Person, *,
              if p.id != person.id]
     facing = math.radians(spot.facing_deg)
     side = (-math.sin(facing), math.cos(facing))
-    for k in (0, 1, -1, 2, -2, 3, -3):
-        xy = sim.grid.nearest_free(spot.x + k * spacing * side[0], spot.y + k * spacing * side[1])
-        if all(math.dist(xy, t) >= spacing for t in taken):
+    back = (-math.cos(facing), -math.sin(facing))
+    candidates = [
+        sim.grid.nearest_free(spot.x + k * spacing * side[0] + row * spacing * back[0],
+                              spot.y + k * spacing * side[1] + row * spacing * back[1])
+        for row in (0, 1) for k in (0, 1, -1, 2, -2, 3, -3)
+    ]
+    clearance = [min((math.dist(xy, t) for t in taken), default=math.inf) for xy in candidates]
+    for xy, free in zip(candidates, clearance, strict=True):
+        if free >= spacing:  # the nearest spot in the front row first, then the second row
             return xy
-    return spot.x, spot.y
+    return candidates[max(range(len(candidates)), key=clearance.__getitem__)]
 
 
 def browser(sim: Simulation, visits: int = 2) -> Script:
