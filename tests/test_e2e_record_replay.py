@@ -178,7 +178,7 @@ def test_services_announce_liveliness_and_health(zenoh_peers, tmp_path):
         wait_until(lambda: health, what="health sample")
     wait_until(lambda: live_services(observer, SITE) == [], what="token gone after stop")
     assert health[0].service == "recorder" and health[0].instance == "rec-live"
-    assert "received" in health[-1].counters or health[-1].counters == {}
+    assert {"received", "dropped", "late_after_stop"} <= set(health[-1].counters)
 
 
 def test_queue_overflow_drops_are_counted_reported_and_written(zenoh_peers, tmp_path):
