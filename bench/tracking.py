@@ -25,7 +25,6 @@ import argparse
 import json
 import math
 import sys
-import threading
 import time
 from typing import Any
 
@@ -211,5 +210,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    threading.current_thread().name = "bench"
     main()

@@ -128,7 +128,8 @@ def test_both_shopkeeper_styles_and_declined_offers_are_not_repeated(day):
         said = [u.intent for u in speech if u.interaction_id == interaction]
         if "decline" in said:
             after = said[said.index("decline") + 1:]
-            assert "offer_help" not in after[:1] or "call" in after
+            if "offer_help" in after:
+                assert "call" in after[: after.index("offer_help")], said
 
 
 def test_asr_outcomes_match_the_configured_shares():

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import socket
 import threading
 import time
@@ -106,14 +105,6 @@ class Service:
     def wait(self, timeout: float | None = None) -> bool:
         """Block until :meth:`stop` is called (or the timeout passes); True when stopping."""
         return self._stop.wait(timeout)
-
-    def run_until_signalled(self) -> None:
-        """Run in the foreground until SIGINT/SIGTERM: the main loop of ``services/*.py``."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self._stop.set())
-        with self:
-            while not self._stop.wait(0.5):
-                pass
 
     # -- health ----------------------------------------------------------------------------
     def health(self) -> ServiceHealth:

@@ -25,6 +25,8 @@ from netrobot.perception.types import Detection, TrackEstimate
 from netrobot.service import Service
 
 log = logging.getLogger(__name__)
+PUBLISH_PERIOD_NS = 30_000_000
+"""Tracks are published at most once per 30 ms each (sensor rate), state changes at once."""
 T = TypeVar("T")
 
 
@@ -166,6 +168,7 @@ class TrackerService(Service):
         self._lock = threading.Lock()
         self._publishers: dict[int, SamplePublisher] = {}
         self._poses: dict[str, tuple[float, float]] = {}
+        self._last_sent: dict[int, tuple[int, str]] = {}  # id -> (stamp_ns, state) last sent
         self._subscribers: list[zenoh.Subscriber] = []
         self._decoder = msgspec.json.Decoder(PersonDetections)
 
@@ -204,7 +207,17 @@ class TrackerService(Service):
             tracks = self.tracker.update(detections_of(message), message.stamp_ns,
                                          known_poses=dict(self._poses))
             for track in tracks:
+                # Every sensor's message updates every track; one sample per track per
+                # sensor period is what consumers need, not one per sensor.
+                last_stamp, last_state = self._last_sent.get(track.track_id, (None, None))
+                if (last_state == track.state and last_stamp is not None
+                        and track.stamp_ns - last_stamp < PUBLISH_PERIOD_NS):
+                    continue
+                self._last_sent[track.track_id] = (track.stamp_ns, track.state)
                 self._publisher(track.track_id).put(track_message(track, self.instance))
+            alive = {t.track_id for t in tracks}
+            for gone in self._last_sent.keys() - alive:
+                del self._last_sent[gone]
         self.counters.incr("updates")
 
     def _publisher(self, track_id: int) -> SamplePublisher:
