@@ -225,6 +225,7 @@ class WeightedNaiveBayes:
             counts = (onehot @ self._presence(X, g)).tocsr()
             self.term_count_[g] = counts
             self._score_parts[g] = self._parts(counts, len(vocab), self._event_model(g))
+        self._index_bonuses()
         if self.weights == "igr":
             self.weights_ = {
                 g: information_gain_ratio([f.get(g, frozenset()) for f in X], y, self.igr)
@@ -266,6 +267,16 @@ class WeightedNaiveBayes:
             bonus = sparse.csr_matrix((odds, (coo.row, coo.col)), shape=counts.shape)
             return const, base, bonus
         raise ValueError(f"unknown event model {event_model!r}")
+
+    def _index_bonuses(self) -> None:
+        """Each group's bonus matrix term-major (CSR of vocabulary x classes) as plain arrays:
+        a term's row is its non-zero class bonuses, which scoring gathers directly."""
+        self._term_bonus: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for g, (_, _, bonus) in self._score_parts.items():
+            t = bonus.T.tocsr()
+            t.sort_indices()
+            self._term_bonus[g] = (np.asarray(t.indptr), np.asarray(t.indices),
+                                   np.asarray(t.data, dtype=np.float64))
 
     def _event_model(self, group: str) -> EventModel:
         if isinstance(self.event_model, str):
@@ -346,23 +357,35 @@ class WeightedNaiveBayes:
             )
             self.term_count_[g] = counts
             self._score_parts[g] = self._parts(counts, len(words), self._event_model(g))
+        self._index_bonuses()
         return self
 
     # -- prediction -----------------------------------------------------------------------
 
     def joint_log_likelihood(self, X: Sequence[Features]) -> np.ndarray:
-        """(n_rows, n_classes) array of log P(a_j) + sum_i w_i sum_k log P(t_ik | a_j)."""
+        """(n_rows, n_classes) array of log P(a_j) + sum_i w_i sum_k log P(t_ik | a_j).
+
+        Row by row, each group's known terms gather their (sparse) per-class bonuses with one
+        ``bincount``: a single online row costs microseconds (no sparse matrix is built per
+        call), and a row's scores are the same bits alone or in a batch.
+        """
         jll = np.tile(self.class_log_prior_, (len(X), 1))
+        n_classes = len(self.classes_)
         for g in self.groups_:
             w = self.weights_[g]
             if w == 0.0:
                 continue
-            const, base, bonus = self._score_parts[g]
-            presence = self._presence(X, g)
-            n_known = np.asarray(presence.sum(axis=1)).ravel()
-            group_ll = np.outer(n_known, base) + const
-            group_ll += (presence @ bonus.T).toarray()
-            jll += w * group_ll
+            const, base, _ = self._score_parts[g]
+            indptr, indices, data = self._term_bonus[g]
+            vocab = self.vocabulary_[g]
+            for i, f in enumerate(X):
+                terms = [vocab[t] for t in sorted(f.get(g, ())) if t in vocab]
+                group_ll = len(terms) * base + const
+                if terms:
+                    picks = np.concatenate([np.arange(indptr[t], indptr[t + 1]) for t in terms])
+                    group_ll += np.bincount(indices[picks], weights=data[picks],
+                                            minlength=n_classes)
+                jll[i] += w * group_ll
         return jll
 
     def predict_log_proba(self, X: Sequence[Features]) -> np.ndarray:

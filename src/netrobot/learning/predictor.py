@@ -307,28 +307,29 @@ class TermEncoder:
             offset += len(self.vocabulary_[g])
         self.n_features_ = offset
 
-    def transform(self, feats: Sequence[Features]) -> sparse.csr_matrix:
-        rows: list[int] = []
+    def encode(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
+        """One row's (column indices, values): the non-zeros of its :meth:`transform` row."""
         cols: list[int] = []
         vals: list[float] = []
-        for i, f in enumerate(feats):
-            for g in self.groups:
-                local = self._local[g]
-                idx = [local[t] for t in sorted(f.get(g, ())) if t in local]
-                if not idx:
-                    continue
-                if g in TEXT_GROUPS:
-                    w = self.idf_[g][idx]
-                    vals.extend((w / np.sqrt(np.dot(w, w))).tolist())
-                else:
-                    vals.extend([1.0] * len(idx))
-                rows.extend([i] * len(idx))
-                cols.extend(self._offset[g] + j for j in idx)
-        return sparse.csr_matrix(
-            (np.array(vals, dtype=np.float64), (np.array(rows, dtype=np.int64),
-                                                 np.array(cols, dtype=np.int64))),
-            shape=(len(feats), self.n_features_),
-        )
+        for g in self.groups:
+            local = self._local[g]
+            idx = [local[t] for t in sorted(f.get(g, ())) if t in local]
+            if not idx:
+                continue
+            if g in TEXT_GROUPS:
+                w = self.idf_[g][idx]
+                vals.extend((w / np.sqrt(np.dot(w, w))).tolist())
+            else:
+                vals.extend([1.0] * len(idx))
+            cols.extend(self._offset[g] + j for j in idx)
+        return np.array(cols, dtype=np.int64), np.array(vals, dtype=np.float64)
+
+    def transform(self, feats: Sequence[Features]) -> sparse.csr_matrix:
+        encoded = [self.encode(f) for f in feats]
+        rows = np.repeat(np.arange(len(feats)), [c.size for c, _ in encoded])
+        cols = np.concatenate([c for c, _ in encoded]) if encoded else np.zeros(0, np.int64)
+        vals = np.concatenate([v for _, v in encoded]) if encoded else np.zeros(0)
+        return sparse.csr_matrix((vals, (rows, cols)), shape=(len(feats), self.n_features_))
 
     def to_config(self) -> dict[str, Any]:
         return {"kind": "TermEncoder", "groups": list(self.groups),
@@ -446,7 +447,14 @@ class LinearSpatialHead:
         return out
 
     def decision_function(self, feats: Sequence[Features]) -> np.ndarray:
-        return np.asarray(self.encoder_.transform(feats) @ self.coef_.T) + self.intercept_
+        """Row by row, gathering the coefficients of each row's non-zero columns: no sparse
+        matrix per online call, and a row's scores are the same bits alone or in a batch."""
+        out = np.tile(self.intercept_, (len(feats), 1))
+        for i, f in enumerate(feats):
+            cols, vals = self.encoder_.encode(f)
+            if cols.size:
+                out[i] += self.coef_[:, cols] @ vals
+        return out
 
     def predict_proba(self, feats: Sequence[Features]) -> np.ndarray:
         return _softmax(self.decision_function(feats) / self.temperature_)
@@ -612,16 +620,18 @@ class ShopkeeperPredictor:
         else:
             raw = spatial_scores = self.spatial_model_.joint_log_likelihood(feats)
         groups = self.class_spatial_
-        members = [np.flatnonzero(groups == k) for k in range(spatial_scores.shape[1])]
+        n_spatial = spatial_scores.shape[1]
         proba = np.zeros_like(jll)
         chosen = np.zeros(len(jll), dtype=np.int64)
-        for i in range(len(jll)):
+        for i, z in enumerate(jll):
             p_spatial = _softmax(spatial_scores[i][None, :])[0]
-            for k, cols in enumerate(members):
-                if cols.size:
-                    proba[i, cols] = _softmax(jll[i, cols][None, :])[0] * p_spatial[k]
-            best = members[int(raw[i].argmax())]  # raw scores: no ties made by rounding
-            chosen[i] = best[int(jll[i, best].argmax())]
+            top = np.full(n_spatial, -np.inf)
+            np.maximum.at(top, groups, z)
+            e = np.exp(z - top[groups])
+            proba[i] = e / np.bincount(groups, weights=e, minlength=n_spatial)[groups] \
+                * p_spatial[groups]
+            best = int(raw[i].argmax())  # raw scores: no ties made by rounding
+            chosen[i] = int(np.where(groups == best, z, -np.inf).argmax())
         return proba, chosen
 
     def predict_proba(self, rows: Sequence[ActionPair]) -> np.ndarray:
