@@ -10,7 +10,6 @@ so a wrong answer is the loop's fault, not a misheard question.
 
 import math
 
-import msgspec
 import pytest
 
 from netrobot.learning.model import ShopkeeperModel, read_inputs
@@ -23,16 +22,7 @@ INTENTS = ("ask_price", "ask_zoom")
 SPEED = 8.0
 
 
-def _shop():
-    shop = load_scenario("camera-shop")
-    dialogue = msgspec.structs.replace(
-        shop.dialogue, intents=[i for i in shop.dialogue.intents if i.id in INTENTS])
-    asr = msgspec.structs.replace(shop.asr, correct=1.0, minor=0.0, nonsense=0.0)
-    return msgspec.structs.replace(shop, dialogue=dialogue, asr=asr)
-
-
-SHOP = _shop()
-ATTRIBUTE = {"ask_price": "price", "ask_zoom": "zoom"}
+SHOP = load_scenario("camera-shop").narrowed(INTENTS)
 
 
 @pytest.fixture(scope="module")
@@ -49,10 +39,6 @@ def _run(zenoh_peers, model, plans, seed=0):
                      seed=seed) as loop:
         assert loop.world.wait_finished(240), "the customers did not finish"
     return loop
-
-
-def _value(product, intent):
-    return SHOP.product(product).attributes[ATTRIBUTE[intent]]
 
 
 ASKED = [("sony", "ask_price"), ("panasonic", "ask_zoom"), ("canon", "ask_price")]
@@ -81,6 +67,10 @@ def test_robot_replies_to_a_question_beside_the_product_the_customer_stands_at(q
     assert [(e.product, e.intent) for e in questions] == ASKED
     for e in questions:
         assert e.robot_replies, f"no reply to {e.customer_text!r} at {e.product}"
+        # right product, right attribute: "how much is this" at the Panasonic is answered
+        # with the Panasonic's price
+        assert SHOP.answers_right(e.product, e.intent, e.robot_replies[0]), (
+            f"{e.customer_text!r} at {e.product} answered {e.robot_replies[0]!r}")
     # each reply went through the robot client: its state said it, the world heard it
     said = [text for _, _, text in loop.world.hearing.said]
     assert all(e.robot_replies[0] in said for e in questions)

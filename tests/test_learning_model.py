@@ -149,6 +149,7 @@ def test_save_load_identical_predictions(tmp_path, corpus, kind):
     rows = _trial(3) + _trial(4) + corpus[:8]
     assert loaded.predict_trial(rows) == model.predict_trial(rows)
     assert loaded.predict_trial(rows, online=True) == model.predict_trial(rows, online=True)
+    assert loaded.labeler_.placed_ == model.labeler_.placed_
     # saving again gives the same version: config and arrays round-trip exactly
     again = loaded.save(tmp_path / "m2", name="shop")
     assert again.version == stored.version
@@ -174,3 +175,4 @@ def test_missing_or_foreign_model_dir(tmp_path, corpus):
     (tmp_path / "m" / "config.json").write_text(json.dumps(config))
     with pytest.raises(ModelError, match="not a shopkeeper model"):
         ShopkeeperModel.load(tmp_path / "m")
+

@@ -149,7 +149,8 @@ def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_
     assert len(actions) == len(customer_actions)
     assert sorted(a.in_reply_to for a in actions) == sorted(c.action_id for c in customer_actions)
     assert {a.model_version for a in actions} == {model_version_of(model)}
-    typical = {t for t in model.labeler_.utterances_.values() if t != "NONE"}
+    typical = {t for t in [*model.labeler_.utterances_.values(),
+                           *model.labeler_.placed_.values()] if t != "NONE"}
     spoken = [a.speech_text for a in actions if a.speech_text is not None]
     assert spoken and set(spoken) <= typical
     assert all(a.target_formation in ("waiting", "face_to_face", "present_object")

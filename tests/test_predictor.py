@@ -26,6 +26,7 @@ from netrobot.learning.predictor import (
     ReferenceClusterLabeler,
     RobotAction,
     ShopkeeperPredictor,
+    place_of,
 )
 from netrobot.learning.rows import NONE, ActionPair, read_interactions_csv, trials
 
@@ -178,7 +179,7 @@ def test_cross_validation_splits_by_trial() -> None:
             return [RobotAction(inv[r.shopkeeper_speech], r.out_formation,
                                 r.out_formation_target, r.out_shopkeeper_location) for r in rows]
 
-        def utterance(self, speech):  # type: ignore[no-untyped-def]
+        def utterance(self, speech, place=None):  # type: ignore[no-untyped-def]
             return TEXT[speech]
 
     result = cross_validate(rows, Spy, folds=3, make_labeler=ToyLabeler)
@@ -296,3 +297,29 @@ def test_real_data_grouped_cross_validation() -> None:
     assert spatial["improved"] >= spatial["linear_svc"] - 0.005
     assert speech["improved"] > speech["nn_retrieval"]  # measured 0.262 vs 0.240
     assert results["improved"]["repeat_offer_rate"] < results["faithful_nb"]["repeat_offer_rate"]
+
+
+def _answer(trial: str, product: str, said: str, cluster: str = "price") -> ActionPair:
+    return ActionPair(trial=trial, customer_location=product, customer_speech="how much",
+                      out_formation="PRESENT_X", out_formation_target=product,
+                      out_shopkeeper_location=product, shopkeeper_speech=said,
+                      reference_cluster=cluster)
+
+
+def test_a_class_is_said_the_way_it_was_said_at_the_predicted_place() -> None:
+    rows = [_answer("a", "SONY", "it's 500 dollars"), _answer("b", "SONY", "it costs 500 dollars"),
+            _answer("c", "SONY", "it's 500 dollars"), _answer("d", "CANON", "it's 900 dollars"),
+            _answer("e", "CANON", "that one is 900 dollars"),
+            _answer("f", "LUMIX", "it's 300 dollars")]  # said once there: not enough
+    labeler = ReferenceClusterLabeler().fit(rows)
+    assert labeler.utterance("price", "SONY") == "it's 500 dollars"
+    assert "900 dollars" in labeler.utterance("price", "CANON")
+    # one member is no evidence of how it is said there; nor is a place never seen
+    assert labeler.utterance("price", "LUMIX") == labeler.utterance("price")
+    assert labeler.utterance("price", "OLYMPUS") == labeler.utterance("price")
+    assert labeler.utterance(NONE, "SONY") == NONE
+
+
+def test_the_place_of_an_action_is_its_target_else_where_the_robot_stands() -> None:
+    assert place_of(OFFER_CANON) == "CANON"
+    assert place_of(STAY) == "SERVICE_COUNTER"

@@ -8,6 +8,7 @@ import pytest
 from netrobot.errors import ConfigError
 from netrobot.sim.camera import CameraModel
 from netrobot.sim.scenario import (
+    Intent,
     Scenario,
     builtin_scenarios,
     check,
@@ -238,3 +239,29 @@ def test_probabilities_and_distributions_are_checked():
     sensor = msgspec.structs.replace(shop.sensors[0], height_m=math.pi * 2)
     with pytest.raises(ConfigError, match=r"sensors\[0\]\.height_m"):
         check(msgspec.structs.replace(shop, sensors=[sensor, *shop.sensors[1:]]))
+
+
+def test_a_narrowed_shop_asks_only_its_intents_and_hears_them_perfectly():
+    shop = load_scenario("camera-shop")
+    narrow = shop.narrowed(["ask_price", "ask_zoom"])
+    assert [i.id for i in narrow.dialogue.intents] == ["ask_price", "ask_zoom"]
+    assert narrow.asr.correct == 1.0 and narrow.products == shop.products
+    assert shop.narrowed(["ask_price"], perfect_asr=False).asr == shop.asr
+    with pytest.raises(ValueError, match="ask_nothing"):
+        shop.narrowed(["ask_nothing"])
+
+
+def test_an_answer_is_right_when_it_states_that_products_value():
+    shop = load_scenario("camera-shop")
+    assert shop.intent("ask_price").attribute == "price"
+    price = {p.id: p.attributes["price"] for p in shop.products}
+    sony, other = "sony", next(p for p in price if price[p] != price["sony"])
+    assert shop.answers_right(sony, "ask_price", f"This one costs {price[sony].upper()}")
+    assert not shop.answers_right(other, "ask_price", f"it's {price[sony]}")
+    assert not shop.answers_right(sony, "ask_zoom", f"it's {price[sony]}")
+    named = Intent(id="ask_name", paraphrases=["what is it"], answers=["the {brand} {model}"])
+    assert named.attribute is None  # brand and model name it, they are not attributes
+    shop = msgspec.structs.replace(shop, dialogue=msgspec.structs.replace(
+        shop.dialogue, intents=[*shop.dialogue.intents, named]))
+    with pytest.raises(ValueError, match="one attribute"):
+        shop.answers_right(sony, "ask_name", "anything")

@@ -205,7 +205,7 @@ def test_the_customer_turn_joins_paraphrases_that_share_no_words() -> None:
     texts = farewells + prices
     context = ["thank you goodbye"] * len(farewells) + ["how much is it"] * len(prices)
     words_only = UtteranceClusterer(**TOY, context_weight=0.0).fit(texts, context=context)
-    with_turn = UtteranceClusterer(**TOY).fit(texts, context=context)
+    with_turn = UtteranceClusterer(**TOY, context_weight=1.0).fit(texts, context=context)
     assert len(set(words_only.labels_[: len(farewells)].tolist())) > 1  # no shared words
     assert len(set(with_turn.labels_[: len(farewells)].tolist())) == 1  # same kind of turn
     assert with_turn.labels_[0] != with_turn.labels_[-1]

@@ -39,12 +39,20 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "netrobot"
 
 
-def _digest(path: Path) -> str:
+def _digest(*paths: Path) -> str:
     h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    for path in paths:
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
     return h.hexdigest()[:16]
+
+
+def _training_code() -> list[Path]:
+    """The learning package's sources: a model cached by an older trainer is retrained."""
+    import netrobot.learning
+
+    return sorted(Path(netrobot.learning.__file__).parent.glob("*.py"))
 
 
 def training_set(scenario: str, interactions: int, seed: int, echo) -> Path:
@@ -70,10 +78,11 @@ def training_set(scenario: str, interactions: int, seed: int, echo) -> Path:
 
 
 def trained_model(recording: Path, scenario: str, echo) -> Path:
-    """The model trained on ``recording``, cached by the recording's content."""
+    """The model trained on ``recording``, cached by the recording's and the trainer's
+    content."""
     from netrobot.learning.model import ShopkeeperModel, read_inputs
 
-    directory = cache_dir() / "demo" / f"model-{_digest(recording)}"
+    directory = cache_dir() / "demo" / f"model-{_digest(recording, *_training_code())}"
     if (directory / "manifest.json").is_file() or any(directory.glob("*.json")):
         echo(f"model: cached {directory}")
         return directory

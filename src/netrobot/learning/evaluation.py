@@ -46,6 +46,7 @@ from netrobot.learning.predictor import (
     ReferenceClusterLabeler,
     RobotAction,
     ShopkeeperPredictor,
+    place_of,
     spatial_of,
 )
 from netrobot.learning.rows import FORMATIONS, NONE, ActionPair
@@ -185,9 +186,8 @@ def cross_validate(
         model = make_model().fit(train, y_train)
         predicted = [_as_action(p) for p in model.predict(test)]
         sim = SpeechSimilarity().fit([r.shopkeeper_speech for r in train])
-        sims = sim.scores([labeler.utterance(p.speech) for p in predicted],
-                          [r.shopkeeper_speech for r in test])
-        said = [labeler.utterance(p.speech) for p in predicted]
+        said = [labeler.utterance(p.speech, place_of(p)) for p in predicted]
+        sims = sim.scores(said, [r.shopkeeper_speech for r in test])
         offered = offered_before(test)
         fold = {
             "spatial_accuracy": spatial_accuracy(predicted, actual),

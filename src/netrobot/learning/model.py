@@ -60,6 +60,7 @@ from netrobot.learning.predictor import (
     MajorityPredictor,
     RobotAction,
     ShopkeeperPredictor,
+    place_of,
 )
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.stops import StopLocations
@@ -146,6 +147,8 @@ class ShopkeeperModel:
     scenario: str | None = None
     stops: StopLocations | None = None
     clusterer_params: dict[str, Any] | None = None
+    predictor_params: dict[str, Any] | None = None
+    """Keyword arguments of the predictor (e.g. ``groups`` of the improved one)."""
 
     def __post_init__(self) -> None:
         if self.kind not in PREDICTORS:
@@ -172,7 +175,8 @@ class ShopkeeperModel:
              for r in rows]
         steps.update()
         steps.set_postfix_str(f"fitting {self.kind}")
-        self.predictor_ = make_predictor(self.kind).fit(rows, y)
+        self.predictor_ = make_predictor(self.kind, **(self.predictor_params or {})
+                                          ).fit(rows, y)
         steps.update()
         steps.close()
         self.n_rows_ = len(rows)
@@ -189,9 +193,11 @@ class ShopkeeperModel:
         """The actual robot-action classes of recorded rows (in this model's clusters)."""
         return self.labeler_.transform(rows)
 
-    def utterance(self, speech_cluster: str) -> str:
-        """What the robot says for a speech class; ``""`` for silence/junk/unassigned."""
-        text = self.labeler_.utterance(speech_cluster)
+    def utterance(self, speech_cluster: str, place: str | None = None) -> str:
+        """What the robot says for a speech class (at ``place``: the typical utterance said
+        there, see :func:`~netrobot.learning.predictor.placed_utterances`); ``""`` for
+        silence/junk/unassigned."""
+        text = self.labeler_.utterance(speech_cluster, place)
         return "" if text == NONE else text
 
     # -- prediction ---------------------------------------------------------------------------
@@ -213,7 +219,8 @@ class ShopkeeperModel:
 
     def _prediction(self, action: RobotAction, confidence: float) -> Prediction:
         return Prediction(formation=action.formation, target=action.formation_target,
-                          location=action.location, utterance=self.utterance(action.speech),
+                          location=action.location,
+                          utterance=self.utterance(action.speech, place_of(action)),
                           speech_cluster=action.speech, confidence=float(confidence))
 
     def predict_next(self, history: TrialHistory, row: ActionPair,
@@ -266,7 +273,7 @@ class ShopkeeperModel:
         rows = list(rows)
         predicted = [p.action for p in self.predict_trial(rows)]
         actual = self.labels(rows)
-        said = [self.utterance(p.speech) or NONE for p in predicted]
+        said = [self.utterance(p.speech, place_of(p)) or NONE for p in predicted]
         sim = SpeechSimilarity().fit([r.shopkeeper_speech for r in rows])
         return {
             "spatial_accuracy": spatial_accuracy(predicted, actual),
@@ -292,6 +299,7 @@ class ShopkeeperModel:
                 "predictor": self.kind,
                 "scenario": self.scenario,
                 "clusterer_params": self.clusterer_params,
+                "predictor_params": self.predictor_params,
                 "n_rows": self.n_rows_,
                 "n_trials": self.n_trials_,
                 "n_classes": self.n_classes_,
@@ -299,6 +307,8 @@ class ShopkeeperModel:
             },
             "clusterer": self.clusterer.to_config(),
             "utterances": dict(self.labeler_.utterances_),
+            "placed_utterances": [[c, place, text] for (c, place), text
+                                  in sorted(self.labeler_.placed_.items())],
             "predictor": pred_cfg,
             "stops": None if self.stops is None else self.stops.to_config(),
         }
@@ -324,12 +334,15 @@ class ShopkeeperModel:
         stops_cfg = config.get("stops")
         self = cls(kind=kind, scenario=meta.get("scenario"),
                    stops=None if stops_cfg is None else StopLocations.from_config(stops_cfg),
-                   clusterer_params=meta.get("clusterer_params"))
+                   clusterer_params=meta.get("clusterer_params"),
+                   predictor_params=meta.get("predictor_params"))
         try:
             clusterer = UtteranceClusterer.from_arrays(config["clusterer"],
                                                        _prefixed(arrays, "clusterer"))
             self.labeler_ = ClustererLabeler(clusterer, typical=_typical)
             self.labeler_.utterances_ = {str(k): str(v) for k, v in config["utterances"].items()}
+            self.labeler_.placed_ = {(str(c), str(place)): str(text) for c, place, text
+                                     in config.get("placed_utterances", [])}
             pcls = PREDICTORS[kind]
             pred_cfg = config["predictor"]
             if hasattr(pcls, "from_arrays"):

@@ -84,8 +84,9 @@ class ActionLabeler(Protocol):
 
     def transform(self, rows: Sequence[ActionPair]) -> list[RobotAction]: ...
 
-    def utterance(self, speech: str) -> str:
-        """The text the robot says for a speech cluster id (``NONE`` for silence)."""
+    def utterance(self, speech: str, place: str | None = None) -> str:
+        """The text the robot says for a speech cluster id (``NONE`` for silence), at
+        ``place`` (see :func:`place_of`) when given."""
         ...
 
 
@@ -103,7 +104,54 @@ def typical_utterance(texts: Sequence[str]) -> str:
     return texts[int(np.argmax(scores))]
 
 
-class ReferenceClusterLabeler:
+def place_of(action: RobotAction) -> str:
+    """Where a response is grounded: the formation's target (the product presented), else
+    the shopkeeper's location."""
+    return action.formation_target if action.formation_target != NONE else action.location
+
+
+def placed_utterances(
+    actions: Sequence[RobotAction], texts: Sequence[str], spoken: Mapping[str, str],
+    *, min_support: int = 2,
+) -> dict[tuple[str, str], str]:
+    """The typical utterance of each speech class *at each place*, for classes that speak.
+
+    A cluster groups what the shopkeeper says alike ("it's 650 dollars", "this one costs 400
+    dollars": both state a price); which product it is about is in the action's place. The
+    robot presenting the Panasonic must say the Panasonic's price, so each (class, place)
+    with ``min_support`` members gets the typical member said there. Junk and silent classes
+    (``spoken[class]`` is NONE) get none: the robot says nothing for them anyway.
+    """
+    members: dict[tuple[str, str], list[str]] = {}
+    for action, text in zip(actions, texts, strict=True):
+        if spoken.get(action.speech, NONE) != NONE:
+            members.setdefault((action.speech, place_of(action)), []).append(text)
+    return {k: typical_utterance(v) for k, v in members.items() if len(v) >= min_support}
+
+
+class _Utterances:
+    """What a labeler says for a class: its typical utterance at the place if there is one."""
+
+    utterances_: dict[str, str]
+    placed_: dict[tuple[str, str], str]
+
+    def _learn_places(self, rows: Sequence[ActionPair], speech: Sequence[str]) -> None:
+        """``speech``: the class of each spoken row of ``rows``, in order."""
+        said = [r for r in rows if r.shopkeeper_speech != NONE]
+        actions = [RobotAction(c, *spatial_target(r)) for c, r in zip(speech, said, strict=True)]
+        self.placed_ = placed_utterances(actions, [r.shopkeeper_speech for r in said],
+                                         self.utterances_)
+
+    def utterance(self, speech: str, place: str | None = None) -> str:
+        if speech == NONE:
+            return NONE
+        placed = getattr(self, "placed_", {})
+        if place is not None and (speech, place) in placed:
+            return placed[speech, place]
+        return self.utterances_.get(speech, NONE)
+
+
+class ReferenceClusterLabeler(_Utterances):
     """Speech classes from the dataset authors' clusters (``CLUSTER_ID_SHOPKEEPER``'s id).
 
     A silent response is :data:`NONE` whatever its cluster id (the dataset mixes silent rows
@@ -116,6 +164,8 @@ class ReferenceClusterLabeler:
             if a.speech != NONE:
                 members.setdefault(a.speech, []).append(r.shopkeeper_speech)
         self.utterances_ = {k: typical_utterance(v) for k, v in members.items()}
+        self._learn_places(rows, [a.speech for r, a in zip(rows, self.transform(rows), strict=True)
+                                  if r.shopkeeper_speech != NONE])
         return self
 
     def transform(self, rows: Sequence[ActionPair]) -> list[RobotAction]:
@@ -127,11 +177,8 @@ class ReferenceClusterLabeler:
             for r in rows
         ]
 
-    def utterance(self, speech: str) -> str:
-        return NONE if speech == NONE else self.utterances_.get(speech, NONE)
 
-
-class ClustererLabeler:
+class ClustererLabeler(_Utterances):
     """Speech classes from a shopkeeper-utterance clusterer fitted on the training rows.
 
     Needs only ``clusterer.fit(texts)`` setting ``labels_`` and ``clusterer.predict(texts)``;
@@ -161,6 +208,7 @@ class ClustererLabeler:
             self.utterances_ = {k: self.typical(self.clusterer, k) for k in members}
         else:
             self.utterances_ = {k: typical_utterance(v) for k, v in members.items()}
+        self._learn_places(rows, [str(label) for label in self.clusterer.labels_])
         return self
 
     def transform(self, rows: Sequence[ActionPair]) -> list[RobotAction]:
@@ -172,9 +220,6 @@ class ClustererLabeler:
             )
             for r in rows
         ]
-
-    def utterance(self, speech: str) -> str:
-        return NONE if speech == NONE else self.utterances_.get(speech, NONE)
 
 
 class Predictor(Protocol):
@@ -571,11 +616,14 @@ class ShopkeeperPredictor:
         self.event_models = event_models
 
     def _spatial_groups(self) -> tuple[str, ...]:
-        """Default groups of the spatial stage: all for the linear head; for NB the paper's
-        plus the history flags (its measured best)."""
+        """Default groups of the spatial stage: every group for the linear head (it weighs
+        correlated groups jointly); for NB the paper's plus the history flags (its measured
+        best)."""
         if self.spatial_groups is not None:
             return tuple(self.spatial_groups)
-        return tuple(self.groups) if self.spatial_head == "linear" else (*BASE_GROUPS, HISTORY)
+        if self.spatial_head == "linear":
+            return (*BASE_GROUPS, *HISTORY_GROUPS)
+        return (*BASE_GROUPS, HISTORY)
 
     def fit(self, rows: Sequence[ActionPair], y: Sequence[Hashable]) -> ShopkeeperPredictor:
         feats = extract_features(rows, history=True)

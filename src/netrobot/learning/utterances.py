@@ -86,9 +86,15 @@ class UtteranceClusterer:
     ``max_typical_members`` caps the strings compared per cluster (the similarity matrix is
     quadratic).
 
-    Defaults (``min_cluster_size=5``, PAM on, ``context_weight=1``) were chosen on the
-    simulator, whose utterances carry true intents: ``python bench/learning.py`` reports the
-    resulting ``utterance_ami``.
+    Defaults: ``min_cluster_size=5`` and PAM on, chosen on the simulator, whose utterances
+    carry true intents (``python bench/learning.py`` reports ``utterance_ami``), and
+    ``context_weight=0``: the shopkeeper's words alone. Joining the customer turn
+    (``context_weight=1``) raises the AMI, but it also merges the answers to one question
+    about different products (every price answers "how much is this"), and splits one answer
+    by the question's paraphrase; the robot then answers with another product's price. Right
+    product and attribute in answers to held-out questions (``python bench/answers.py``):
+    0.84 with words alone vs 0.79 with the turn; on the real data (grouped 5-fold) speech
+    similarity is 0.261 vs 0.249.
     """
 
     def __init__(
@@ -103,7 +109,7 @@ class UtteranceClusterer:
         predict_max_distance: float | None = None,
         max_fit_samples: int = 4000,
         max_typical_members: int = 300,
-        context_weight: float = 1.0,
+        context_weight: float = 0.0,
         random_state: int = 0,
     ) -> None:
         self.vectorizer = vectorizer

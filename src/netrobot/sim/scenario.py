@@ -10,6 +10,7 @@ import functools
 import importlib.resources
 import math
 import string
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -167,6 +168,13 @@ class Intent(_Spec, kw_only=True):
     paraphrases: list[str]
     answers: list[str]
 
+    @property
+    def attribute(self) -> str | None:
+        """The one product attribute every answer states (``ask_price`` -> ``price``), or None
+        for intents whose answers state none or several."""
+        fields = {f for a in self.answers for f in _template_fields(a)} - {"brand", "model"}
+        return next(iter(fields)) if len(fields) == 1 else None
+
 
 class Dialogue(_Spec, kw_only=True):
     greetings: list[str]
@@ -216,6 +224,29 @@ class Scenario(_Spec, kw_only=True):
 
     def product(self, product_id: str) -> Product:
         return next(p for p in self.products if p.id == product_id)
+
+    def intent(self, intent_id: str) -> Intent:
+        return next(i for i in self.dialogue.intents if i.id == intent_id)
+
+    def answers_right(self, product_id: str, intent_id: str, text: str) -> bool:
+        """Whether ``text`` states this product's value of what the intent asks about (the
+        value's words appear in it, case aside): "right product, right attribute"."""
+        attribute = self.intent(intent_id).attribute
+        if attribute is None:
+            raise ValueError(f"intent {intent_id!r} does not ask about one attribute")
+        value = self.product(product_id).attributes[attribute]
+        return value.lower() in text.lower()
+
+    def narrowed(self, intents: Sequence[str], *, perfect_asr: bool = True) -> Scenario:
+        """The same shop whose customers ask only these intents, optionally heard perfectly:
+        a shop a model trained in seconds can learn completely (tests and benchmarks)."""
+        unknown = set(intents) - {i.id for i in self.dialogue.intents}
+        if unknown:
+            raise ValueError(f"no intents {sorted(unknown)} in scenario {self.name!r}")
+        dialogue = msgspec.structs.replace(
+            self.dialogue, intents=[i for i in self.dialogue.intents if i.id in intents])
+        asr = Asr(correct=1.0, minor=0.0, nonsense=0.0) if perfect_asr else self.asr
+        return msgspec.structs.replace(self, dialogue=dialogue, asr=asr)
 
 
 def _template_fields(template: str) -> set[str]:
