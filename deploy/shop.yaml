@@ -1,0 +1,37 @@
+# A camera shop on three machines: the ceiling sensors' PC, the compute PC (router,
+# recorder, learning services, phone page) and the robot. `netrobot deploy render
+# deploy/shop.yaml -o out/` writes each host's systemd units and Zenoh config;
+# `netrobot up deploy/shop.yaml --host compute` runs that host's services supervised.
+site: shop1
+router: compute
+security:
+  tls: true
+  auth: true
+hosts:
+  compute:
+    address: 10.0.0.1
+    port: 7447
+    services:
+      - {name: router, command: router}
+      - {name: recorder, command: record, args: ["-o", "recordings/central"]}
+      - {name: tracker, command: track, args: ["--scenario", "camera-shop"]}
+      - {name: segments, command: segments, args: ["--model", "models/current"]}
+      - {name: formations, command: formations, args: ["--model", "models/current"]}
+      - {name: behave, command: behave, args: ["--model", "models/current"]}
+      - {name: phones, command: phones, args: ["--port", "8443"]}
+  sensors-1:
+    address: 10.0.0.2
+    services:
+      - {name: buffer, command: record, args: ["-o", "recordings/sensors-1"]}
+      - {name: kinect-1, command: kinect, args: ["--sensor", "k1"]}
+  robot:
+    address: 10.0.0.3
+    services:
+      - {name: robot, command: robot, args: ["--id", "robot-1", "--scenario", "camera-shop"]}
+acl:
+  sensors-1:
+    put: ["perception/**"]
+    subscribe: ["perception/**"]
+  robot:
+    put: ["robot/state/robot-1"]
+    subscribe: ["behaviour/action/robot-1", "perception/**", "behaviour/customer_action/**"]

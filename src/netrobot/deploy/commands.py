@@ -1,0 +1,31 @@
+"""How a topology's service becomes a command line: the same argv for the supervisor
+(``netrobot up``) and the rendered systemd units, so the two never drift apart."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from netrobot.deploy.topology import ServiceSpec, Topology
+
+ROUTER_COMMAND = "router"
+
+
+def service_argv(topology: Topology, host: str, service: ServiceSpec, config: str | Path, *,
+                 executable: str | None = None) -> list[str]:
+    """``netrobot <command> --config <host config> --site <site> <args>``.
+
+    ``executable``: the program that runs ``netrobot`` (default: this interpreter with
+    ``-m netrobot``; the rendered units use the installed ``netrobot`` script). The router
+    gets the router-mode config, every other service the host's client config.
+    """
+    del host  # the config file already says which host this is
+    program = [executable] if executable else [sys.executable, "-m", "netrobot"]
+    mode = "router" if service.command == ROUTER_COMMAND else "client"
+    return [*program, service.command, "--config", str(config), "--mode", mode,
+            "--site", topology.site, *service.args]
+
+
+def config_name(service: ServiceSpec) -> str:
+    """Which rendered Zenoh config a service uses: ``router.json5`` or ``client.json5``."""
+    return "router.json5" if service.command == ROUTER_COMMAND else "client.json5"
