@@ -43,7 +43,8 @@ def test_help_explains_every_command(command):
     result = CliRunner().invoke(cli, [command, "--help"])
     assert result.exit_code == 0
     assert len(result.output.splitlines()) > 3
-    offline = ("info", "cat", "recover", "demo", "export-atc", "train", "evaluate", "predict")
+    offline = ("info", "cat", "recover", "demo", "export-atc", "train", "evaluate", "predict",
+               "up", "deploy")
     if command not in offline:  # these read and write files: no session
         for flag in ("--connect", "--listen", "--mode", "--site", "--config"):
             assert flag in result.output, (command, flag)

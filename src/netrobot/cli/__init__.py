@@ -8,7 +8,19 @@ import sys
 import click
 
 from netrobot import __version__
-from netrobot.cli import behaviour, demo, learning, live, perception, phones, recordings, sim, view
+from netrobot.cli import (
+    behaviour,
+    demo,
+    learning,
+    live,
+    perception,
+    phones,
+    recordings,
+    robot,
+    sim,
+    up,
+    view,
+)
 from netrobot.errors import NetrobotError
 
 
@@ -27,7 +39,8 @@ def cli(verbose: int) -> None:
     )
 
 
-for module in (recordings, live, sim, perception, phones, demo, learning, behaviour, view):
+for module in (recordings, live, sim, perception, phones, demo, learning, behaviour, robot, up,
+               view):
     for command in module.COMMANDS:
         cli.add_command(command)
 

@@ -179,6 +179,7 @@ class WeightedNaiveBayes:
         igr: IgrMode = "group",
         groups: Sequence[str] | None = None,
         event_model: EventModel | Mapping[str, EventModel] = "present",
+        weight_scale: Mapping[str, float] | None = None,
     ) -> None:
         if alpha <= 0:
             raise ValueError("alpha must be > 0 (Laplace smoothing)")
@@ -187,6 +188,7 @@ class WeightedNaiveBayes:
         self.igr = igr
         self.groups = groups
         self.event_model = event_model
+        self.weight_scale = dict(weight_scale or {})
 
     # -- fitting --------------------------------------------------------------------------
 
@@ -235,6 +237,7 @@ class WeightedNaiveBayes:
             self.weights_ = dict.fromkeys(self.groups_, 1.0)
         else:
             self.weights_ = {g: float(self.weights.get(g, 1.0)) for g in self.groups_}
+        self.weights_ = {g: w * self.weight_scale.get(g, 1.0) for g, w in self.weights_.items()}
         return self
 
     def _parts(
@@ -310,6 +313,7 @@ class WeightedNaiveBayes:
             "groups": None if self.groups is None else list(self.groups),
             "event_model": (self.event_model if isinstance(self.event_model, str)
                             else dict(self.event_model)),
+            "weight_scale": dict(self.weight_scale),
             "groups_": list(self.groups_),
             "weights_": {g: float(w) for g, w in self.weights_.items()},
             "classes": encode_labels(self.classes_),
@@ -335,7 +339,8 @@ class WeightedNaiveBayes:
         if config.get("kind") != "WeightedNaiveBayes":
             raise ValueError(f"not a WeightedNaiveBayes config: kind={config.get('kind')!r}")
         self = cls(alpha=float(config["alpha"]), weights=config["weights"], igr=config["igr"],
-                   groups=config["groups"], event_model=config["event_model"])
+                   groups=config["groups"], event_model=config["event_model"],
+                   weight_scale=config.get("weight_scale"))
         self.classes_ = decode_labels(config["classes"])
         self.class_count_ = np.asarray(arrays["class_count"], dtype=np.float64)
         if self.class_count_.shape != (len(self.classes_),):

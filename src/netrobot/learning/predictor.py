@@ -38,6 +38,8 @@ from netrobot.learning.features import (
     FORMATION,
     HISTORY,
     HISTORY_GROUPS,
+    PREV_CUSTOMER_SPEECH,
+    PREV_SHOPKEEPER_SPEECH,
     SPATIAL,
     SPEECH,
     TEXT_GROUPS,
@@ -303,6 +305,9 @@ def spatial_of(label: Hashable) -> tuple[str, str, str] | None:
         return (label[1], label[2], label[3])
     return None
 
+
+HISTORY_TEXT_SCALE: dict[str, float] = {PREV_SHOPKEEPER_SPEECH: 0.5, PREV_CUSTOMER_SPEECH: 0.5}
+"""The speech stage's default ``weight_scale`` (see :class:`ShopkeeperPredictor`, 3.)."""
 
 IMPROVED_EVENT_MODELS: dict[str, EventModel] = {
     SPEECH: "present",
@@ -583,7 +588,16 @@ class ShopkeeperPredictor:
        customer speech and a multinomial (normalised over the group's vocabulary) factor for
        the discrete/history groups: the present-only factor is not normalised over terms, so
        a class with few examples scores ~1/3 per term and beats a large class on every long
-       input.
+       input. The previous shopkeeper and customer utterances (groups of several words
+       each) restate one turn, and the history flags restate them; naive Bayes adds them
+       up as independent evidence, which outvotes the question just asked ("how much zoom
+       does it have" after a zoom answer gets the price, the usual next question). Their
+       IGR weights are halved (``weight_scale``, default :data:`HISTORY_TEXT_SCALE`; ``{}``
+       leaves them). Measured: right answers to held-out questions of the two-attribute
+       simulated shop 0.835 -> 0.934 (``python bench/answers.py``); real data, grouped
+       5-fold, own clusters: speech similarity 0.261 -> 0.268, repeated offers 0.4 % ->
+       0.2 %; with the dataset's reference clusters speech similarity 0.263 -> 0.266 and
+       repeated offers 1.4 % -> 2.1 % (the paper's model: 2.2 %, the humans 1.5 %).
 
     ``predict_proba`` is P(spatial | x) * P_NB(action | x, spatial) (sums to 1 per row);
     ``predict`` takes the most probable spatial target, then the most probable action with
@@ -605,6 +619,7 @@ class ShopkeeperPredictor:
         spatial_weights: Literal["igr"] | None = None,
         spatial_C: float | Literal["cv"] = "cv",
         event_models: Mapping[str, EventModel] | None = None,
+        weight_scale: Mapping[str, float] | None = None,
     ) -> None:
         self.alpha = alpha
         self.igr = igr
@@ -614,6 +629,7 @@ class ShopkeeperPredictor:
         self.spatial_weights = spatial_weights
         self.spatial_C = spatial_C
         self.event_models = event_models
+        self.weight_scale = weight_scale
 
     def _spatial_groups(self) -> tuple[str, ...]:
         """Default groups of the spatial stage: every group for the linear head (it weighs
@@ -630,7 +646,9 @@ class ShopkeeperPredictor:
         labels = list(y)
         models = dict(IMPROVED_EVENT_MODELS if self.event_models is None else self.event_models)
         self.model_ = WeightedNaiveBayes(
-            alpha=self.alpha, igr=self.igr, groups=self.groups, event_model=models
+            alpha=self.alpha, igr=self.igr, groups=self.groups, event_model=models,
+            weight_scale=(HISTORY_TEXT_SCALE if self.weight_scale is None
+                          else self.weight_scale),
         ).fit(feats, labels)
         self.classes_ = self.model_.classes_
         spatial = [spatial_of(a) for a in labels]
@@ -720,6 +738,7 @@ class ShopkeeperPredictor:
             "spatial_weights": self.spatial_weights,
             "spatial_C": self.spatial_C,
             "event_models": None if self.event_models is None else dict(self.event_models),
+            "weight_scale": None if self.weight_scale is None else dict(self.weight_scale),
             "action_model": self.model_.to_config(),
             "spatial_model": spatial,
         }
@@ -740,7 +759,8 @@ class ShopkeeperPredictor:
         self = cls(alpha=float(config["alpha"]), igr=config["igr"], groups=config["groups"],
                    spatial_head=config["spatial_head"], spatial_groups=config["spatial_groups"],
                    spatial_weights=config["spatial_weights"], spatial_C=config["spatial_C"],
-                   event_models=config["event_models"])
+                   event_models=config["event_models"],
+                   weight_scale=config.get("weight_scale"))
         self.model_ = WeightedNaiveBayes.from_arrays(
             config["action_model"], _unprefixed("action.", arrays))
         self.classes_ = self.model_.classes_
