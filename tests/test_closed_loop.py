@@ -70,7 +70,9 @@ def test_robot_replies_to_a_question_beside_the_product_the_customer_stands_at(q
         # right product, right attribute: "how much is this" at the Panasonic is answered
         # with the Panasonic's price
         assert SHOP.answers_right(e.product, e.intent, e.robot_replies[0]), (
-            f"{e.customer_text!r} at {e.product} answered {e.robot_replies[0]!r}")
+            f"{e.customer_text!r} at {e.product} answered {e.robot_replies[0]!r}; scenes: "
+            + "; ".join(f"{s.customer_speech or s.customer_motion} -> {s.robot_speech}"
+                        for s in loop.transcript.scenes))
     # each reply went through the robot client: its state said it, the world heard it
     said = [text for _, _, text in loop.world.hearing.said]
     assert all(e.robot_replies[0] in said for e in questions)

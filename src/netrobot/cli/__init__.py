@@ -11,6 +11,7 @@ from netrobot import __version__
 from netrobot.cli import (
     behaviour,
     demo,
+    deploy,
     learning,
     live,
     perception,
@@ -40,7 +41,7 @@ def cli(verbose: int) -> None:
 
 
 for module in (recordings, live, sim, perception, phones, demo, learning, behaviour, robot, up,
-               view):
+               deploy, view):
     for command in module.COMMANDS:
         cli.add_command(command)
 

@@ -1,7 +1,9 @@
-"""record, play, info, cat, recover: MCAP recordings of the bus."""
+"""record, play, info, cat, recover, merge: MCAP recordings of the bus."""
 
 from __future__ import annotations
 
+import dataclasses
+import datetime as dt
 import sys
 from pathlib import Path
 
@@ -14,9 +16,10 @@ from netrobot import codec
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import console, session_options, stop_event
 from netrobot.errors import SampleError
+from netrobot.recording.merge import DEFAULT_WINDOW_S, merge_files, sequence_gaps
 from netrobot.recording.player import Player, PlayOptions
 from netrobot.recording.reader import RecordedMessage, read_messages
-from netrobot.recording.recorder import Recorder, RecorderConfig
+from netrobot.recording.recorder import LinkGap, Recorder, RecorderConfig, read_link_gaps
 from netrobot.recording.recover import recover as recover_file
 from netrobot.recording.summary import summarize
 from netrobot.recording.writer import RotationPolicy
@@ -158,10 +161,24 @@ def play(
 @files_argument
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def info(files: tuple[Path, ...], as_json: bool) -> None:
-    """Channels, counts, duration, rates, drops and gaps of recordings."""
+    """Channels, counts, duration, rates, drops and gaps of recordings.
+
+    Three kinds of gap: ``gaps`` (intervals much longer than a channel's usual one),
+    ``seq missing`` (sequence numbers a publisher sent that are not in the file) and link
+    gaps (times the recorder had no link to the bus and may have missed anything).
+    """
     summary = summarize(list(files))
+    link = read_link_gaps(files)
+    seqs = sequence_gaps(read_messages(files))
+    data = summary.as_dict()
+    for ch in data["channels"]:
+        gaps = seqs.get(ch["topic"]) if ch["invalid"] is None else None
+        ch["publishers"] = gaps.publishers if gaps else 0
+        ch["seq_missing"] = gaps.missing if gaps else 0
+        ch["seq_restarts"] = gaps.restarts if gaps else 0
+    data["link_gaps"] = [{**dataclasses.asdict(g), "duration_s": g.duration_s} for g in link]
     if as_json:
-        click.echo(orjson.dumps(summary.as_dict()).decode())
+        click.echo(orjson.dumps(data).decode())
         return
     out = console()
     out.print(f"[bold]files[/]     {', '.join(summary.files)}")
@@ -170,18 +187,35 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
         f"{summary.duration_s:.3f} s   [bold]drops[/] {summary.drops}   "
         f"[bold]invalid[/] {summary.invalid}"
     )
-    table = Table("topic", "schema", "encoding", "count", "rate Hz", "gaps", "invalid")
-    for ch in summary.channels:
+    table = Table(
+        "topic", "schema", "encoding", "count", "rate Hz", "gaps", "seq missing", "invalid"
+    )
+    for ch in data["channels"]:
         table.add_row(
-            ch.topic,
-            ch.schema,
-            ch.message_encoding,
-            str(ch.count),
-            f"{ch.rate_hz:.1f}",
-            str(ch.gaps),
-            ch.invalid or "",
+            ch["topic"],
+            ch["schema"],
+            ch["message_encoding"],
+            str(ch["count"]),
+            f"{ch['rate_hz']:.1f}",
+            str(ch["gaps"]),
+            str(ch["seq_missing"]),
+            ch["invalid"] or "",
         )
     out.print(table)
+    out.print(f"[bold]link gaps[/] {len(link)}" + ("" if link else " (linked throughout)"))
+    for gap in link:
+        out.print(f"  {_describe_gap(gap)}", markup=False)
+
+
+def _utc(ns: int) -> str:
+    return dt.datetime.fromtimestamp(ns / 1e9, dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")[:-4]
+
+
+def _describe_gap(gap: LinkGap) -> str:
+    length = "to the end" if gap.duration_s is None else f"{gap.duration_s:.2f} s"
+    ended = f", {gap.ended_by}" if gap.ended_by else ""
+    remote = f" ({gap.remote})" if gap.remote else ""
+    return f"{gap.recorder}: {_utc(gap.since_ns)} for {length}: {gap.reason}{remote}{ended}"
 
 
 def message_to_json(msg: RecordedMessage) -> dict:
@@ -242,4 +276,38 @@ def recover(src: Path, output: Path) -> None:
     )
 
 
-COMMANDS = [record, play, info, cat, recover]
+@click.command()
+@files_argument
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The merged recording (never overwritten).",
+)
+@click.option(
+    "--window-s",
+    type=click.FloatRange(min=0),
+    default=DEFAULT_WINDOW_S,
+    show_default=True,
+    help="Look for copies of a sample within this many seconds of log time.",
+)
+@click.option("--progress/--no-progress", default=None, help="Progress bar (default: on a tty).")
+def merge(files: tuple[Path, ...], output: Path, window_s: float, progress: bool | None) -> None:
+    """Merge recordings of one bus by several recorders into one, each sample once.
+
+    Interleaves by log time; a sample recorded by two recorders (same key, publisher,
+    sequence number and payload) is written once. Schemas and channels are kept, and so is
+    every input's metadata: drop reports and link gaps.
+    """
+    show = sys.stderr.isatty() if progress is None else progress
+    report = merge_files(files, output, window_s=window_s, progress=show)
+    stats = report.stats
+    click.echo(
+        f"merged {len(report.inputs)} recordings into {output}: {stats.written} messages on "
+        f"{report.channels} channels ({stats.duplicates} duplicates dropped, "
+        f"{report.metadata} metadata records kept)"
+    )
+
+
+COMMANDS = [record, play, info, cat, recover, merge]

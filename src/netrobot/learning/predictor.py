@@ -26,6 +26,7 @@ actually did). On the robot, :class:`TrialHistory` is fed the robot's own execut
 
 from __future__ import annotations
 
+import warnings
 from collections import Counter
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from typing import Any, Literal, NamedTuple, Protocol
@@ -402,7 +403,13 @@ class TermEncoder:
 
 
 SPATIAL_C_GRID = (0.1, 0.25, 0.5, 1.0)
-"""Regularisation grid of :class:`LinearSpatialHead`, searched by inner grouped CV."""
+"""Regularisation grid of :class:`LinearHead`, searched by inner grouped CV."""
+
+
+SPEECH_C = 0.5
+"""Regularisation of the speech head (fixed: the inner search would cost a fit per C on
+hundreds of classes; 0.5 is the spatial head's usual choice on the real data)."""
+SPEECH_C_GRID = (SPEECH_C,)
 
 
 def _softmax(z: np.ndarray) -> np.ndarray:
@@ -410,9 +417,10 @@ def _softmax(z: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=1, keepdims=True)
 
 
-class LinearSpatialHead:
-    """The spatial target from a linear SVM (one-vs-rest, squared hinge, L2; liblinear) on
-    :class:`TermEncoder` vectors of all feature groups, with a softmax confidence.
+class LinearHead:
+    """A linear SVM (one-vs-rest, squared hinge, L2; liblinear) on :class:`TermEncoder`
+    vectors of the feature groups, with a softmax confidence: the improved predictor's
+    spatial target and speech element (see :class:`ShopkeeperPredictor`).
 
     **No tuning on test data**: with ``C="cv"`` the regularisation is chosen from
     :data:`SPATIAL_C_GRID` by grouped (by trial) ``inner_folds``-fold CV *inside the rows
@@ -449,7 +457,9 @@ class LinearSpatialHead:
         if present.size == 1:
             intercept[present[0]] = 0.0
             return coef, intercept
-        svc = LinearSVC(C=C, random_state=self.random_state, max_iter=5000).fit(X, y)
+        with warnings.catch_warnings():  # many singleton speech classes are expected here
+            warnings.filterwarnings("ignore", message="The number of unique classes")
+            svc = LinearSVC(C=C, random_state=self.random_state, max_iter=5000).fit(X, y)
         w, b = svc.coef_, svc.intercept_
         if present.size == 2:  # one decision d for classes_[1]; as two scores (-d/2, d/2)
             w, b = np.vstack([-w / 2, w / 2]), np.array([-b[0] / 2, b[0] / 2])
@@ -459,7 +469,7 @@ class LinearSpatialHead:
 
     def fit(
         self, feats: Sequence[Features], targets: Sequence[Hashable], trial_ids: Sequence[str]
-    ) -> LinearSpatialHead:
+    ) -> LinearHead:
         self.classes_ = sorted(set(targets))  # type: ignore[type-var]
         index = {c: k for k, c in enumerate(self.classes_)}
         y = np.array([index[t] for t in targets])
@@ -510,7 +520,7 @@ class LinearSpatialHead:
         return _softmax(self.decision_function(feats) / self.temperature_)
 
     def to_config(self) -> dict[str, Any]:
-        return {"kind": "LinearSpatialHead", "groups": list(self.groups),
+        return {"kind": "LinearHead", "groups": list(self.groups),
                 "C": self.C, "grid": list(self.grid), "inner_folds": self.inner_folds,
                 "random_state": self.random_state, "C_": float(self.C_),
                 "temperature_": float(self.temperature_),
@@ -523,8 +533,10 @@ class LinearSpatialHead:
     @classmethod
     def from_arrays(
         cls, config: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
-    ) -> LinearSpatialHead:
-        _check_kind(config, "LinearSpatialHead")
+    ) -> LinearHead:
+        if config.get("kind") == "LinearSpatialHead":  # its name in models saved before
+            config = {**config, "kind": "LinearHead"}
+        _check_kind(config, "LinearHead")
         self = cls(config["groups"], C=config["C"], grid=config["grid"],
                    inner_folds=int(config["inner_folds"]),
                    random_state=int(config["random_state"]))
@@ -574,7 +586,7 @@ class ShopkeeperPredictor:
     2. **Spatial target first** (formation, target, location): 12 classes on the real data,
        against ~1,600 joint (speech, spatial) classes that are mostly singletons, which would
        leave the spatial decision to whichever near-duplicate utterance wins.
-       ``spatial_head="linear"`` (default) is :class:`LinearSpatialHead`, a linear SVM on
+       ``spatial_head="linear"`` (default) is :class:`LinearHead`, a linear SVM on
        one-hot state/history terms and TF-IDF speech terms with C chosen by inner grouped CV
        on the training rows. Why not naive Bayes here: its spatial features are strongly
        correlated (customer location, customer_to, formation target, "moving" flags restate
@@ -583,23 +595,25 @@ class ShopkeeperPredictor:
        multinomial NB 0.789 (``spatial_head="nb"``) vs the linear head 0.829 (the best
        scikit-learn classifier tried, LinearSVC C=0.5 with history, 0.830; LogisticRegression
        0.826, random forest 0.820); speech similarity rises with it (0.257 -> 0.262).
-    3. **Speech element**: :class:`WeightedNaiveBayes` over the joint actions, restricted to
-       those with the predicted spatial target. It keeps the paper's present-only factor for
-       customer speech and a multinomial (normalised over the group's vocabulary) factor for
-       the discrete/history groups: the present-only factor is not normalised over terms, so
-       a class with few examples scores ~1/3 per term and beats a large class on every long
-       input. The previous shopkeeper and customer utterances (groups of several words
-       each) restate one turn, and the history flags restate them; naive Bayes adds them
-       up as independent evidence, which outvotes the question just asked ("how much zoom
-       does it have" after a zoom answer gets the price, the usual next question). Their
-       IGR weights are halved (``weight_scale``, default :data:`HISTORY_TEXT_SCALE`; ``{}``
-       leaves them). Measured: right answers to held-out questions of the two-attribute
-       simulated shop 0.835 -> 0.934 (``python bench/answers.py``); real data, grouped
-       5-fold, own clusters: speech similarity 0.261 -> 0.268, repeated offers 0.4 % ->
-       0.2 %; with the dataset's reference clusters speech similarity 0.263 -> 0.266 and
-       repeated offers 1.4 % -> 2.1 % (the paper's model: 2.2 %, the humans 1.5 %).
+    3. **Speech element**, among the joint actions with the predicted spatial target:
+       ``speech_head="linear"`` (default) scores the speech class with a second
+       :class:`LinearHead` (all groups, C = :data:`SPEECH_C`); ``"nb"`` is the paper's
+       :class:`WeightedNaiveBayes` over the joint actions (present-only factor for customer
+       speech, multinomial for the discrete/history groups; the previous-utterance groups'
+       IGR weights scaled by ``weight_scale``, default :data:`HISTORY_TEXT_SCALE`). Why not
+       naive Bayes: the previous shopkeeper and customer utterances restate one turn and the
+       history flags restate them, and NB adds them up as independent evidence that
+       outvotes the question just asked ("how much zoom does it have" after an
+       introduction gets the price, the usual first question); "how much" is also shared
+       by the price questions, where only a weighing of the terms together tells "zoom" is
+       decisive. Measured (``python bench/answers.py``, right product and attribute in
+       answers to held-out questions of the two-attribute simulated shop): NB 0.835, NB
+       with halved history weights 0.934, linear 1.0. Real data, grouped 5-fold, own
+       clusters: speech similarity 0.268 (NB, halved) -> 0.297, repeated offers 0.2 % ->
+       0.8 % (the humans: 1.5 %); with the dataset's reference clusters 0.266 -> 0.284,
+       repeated offers 2.1 % -> 1.4 % (the paper's model: 2.2 %).
 
-    ``predict_proba`` is P(spatial | x) * P_NB(action | x, spatial) (sums to 1 per row);
+    ``predict_proba`` is P(spatial | x) * P(action | x, spatial) (sums to 1 per row);
     ``predict`` takes the most probable spatial target, then the most probable action with
     it, and :meth:`predict_with_confidence` / :meth:`predict_next` return that action's
     probability. Labels that are not robot actions get the action stage alone.
@@ -620,6 +634,8 @@ class ShopkeeperPredictor:
         spatial_C: float | Literal["cv"] = "cv",
         event_models: Mapping[str, EventModel] | None = None,
         weight_scale: Mapping[str, float] | None = None,
+        speech_head: Literal["linear", "nb"] = "linear",
+        speech_C: float | Literal["cv"] = SPEECH_C,
     ) -> None:
         self.alpha = alpha
         self.igr = igr
@@ -630,6 +646,8 @@ class ShopkeeperPredictor:
         self.spatial_C = spatial_C
         self.event_models = event_models
         self.weight_scale = weight_scale
+        self.speech_head = speech_head
+        self.speech_C = speech_C
 
     def _spatial_groups(self) -> tuple[str, ...]:
         """Default groups of the spatial stage: every group for the linear head (it weighs
@@ -652,10 +670,10 @@ class ShopkeeperPredictor:
         ).fit(feats, labels)
         self.classes_ = self.model_.classes_
         spatial = [spatial_of(a) for a in labels]
-        self.spatial_model_: LinearSpatialHead | WeightedNaiveBayes | None = None
+        self.spatial_model_: LinearHead | WeightedNaiveBayes | None = None
         if all(s is not None for s in spatial):
             if self.spatial_head == "linear":
-                self.spatial_model_ = LinearSpatialHead(
+                self.spatial_model_ = LinearHead(
                     self._spatial_groups(), C=self.spatial_C).fit(
                     feats, spatial, [r.trial for r in rows])
             elif self.spatial_head == "nb":
@@ -667,7 +685,28 @@ class ShopkeeperPredictor:
                 raise ValueError(f"unknown spatial head {self.spatial_head!r}")
             index = {c: k for k, c in enumerate(self.spatial_model_.classes_)}
             self.class_spatial_ = np.array([index[spatial_of(c)] for c in self.classes_])
+            self._fit_speech_head(feats, labels, [r.trial for r in rows])
         return self
+
+    def _fit_speech_head(self, feats: Sequence[Features], labels: Sequence[Hashable],
+                         trial_ids: Sequence[str]) -> None:
+        self.speech_model_: LinearHead | None = None
+        if self.speech_head == "nb":
+            return
+        if self.speech_head != "linear":
+            raise ValueError(f"unknown speech head {self.speech_head!r}")
+        speech = [a.speech for a in labels]  # type: ignore[attr-defined]
+        self.speech_model_ = LinearHead((*BASE_GROUPS, *HISTORY_GROUPS), C=self.speech_C,
+                                        grid=SPEECH_C_GRID).fit(feats, speech, trial_ids)
+        index = {c: k for k, c in enumerate(self.speech_model_.classes_)}
+        self.class_speech_ = np.array([index[c.speech] for c in self.classes_])  # type: ignore[attr-defined]
+
+    def _speech_scores(self, feats: Sequence[Features]) -> np.ndarray:
+        """Log-scale scores of every joint class's speech element (rows x classes)."""
+        if getattr(self, "speech_model_", None) is None:
+            return self.model_.joint_log_likelihood(feats)
+        head = self.speech_model_
+        return (head.decision_function(feats) / head.temperature_)[:, self.class_speech_]
 
     def _proba_and_choice(self, feats: Sequence[Features]) -> tuple[np.ndarray, np.ndarray]:
         """(predict_proba rows, chosen class index per row).
@@ -676,11 +715,12 @@ class ShopkeeperPredictor:
         vectorised ``exp``/``sum`` over a batch can differ from a single row's in the last
         bit, and :meth:`predict_next` must give exactly the batch result.
         """
-        jll = self.model_.joint_log_likelihood(feats)
         if self.spatial_model_ is None:
+            jll = self.model_.joint_log_likelihood(feats)
             p = np.vstack([_softmax(j[None, :]) for j in jll]) if len(jll) else jll
             return p, p.argmax(axis=1)
-        if isinstance(self.spatial_model_, LinearSpatialHead):
+        jll = self._speech_scores(feats)
+        if isinstance(self.spatial_model_, LinearHead):
             raw = self.spatial_model_.decision_function(feats)
             spatial_scores = raw / self.spatial_model_.temperature_
         else:
@@ -739,8 +779,12 @@ class ShopkeeperPredictor:
             "spatial_C": self.spatial_C,
             "event_models": None if self.event_models is None else dict(self.event_models),
             "weight_scale": None if self.weight_scale is None else dict(self.weight_scale),
+            "speech_head": self.speech_head,
+            "speech_C": self.speech_C,
             "action_model": self.model_.to_config(),
             "spatial_model": spatial,
+            "speech_model": (None if getattr(self, "speech_model_", None) is None
+                             else self.speech_model_.to_config()),
         }
 
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -748,6 +792,9 @@ class ShopkeeperPredictor:
         if self.spatial_model_ is not None:
             out.update(_prefixed("spatial.", self.spatial_model_.to_arrays()))
             out["class_spatial"] = self.class_spatial_.astype(np.int64)
+        if getattr(self, "speech_model_", None) is not None:
+            out.update(_prefixed("speech.", self.speech_model_.to_arrays()))
+            out["class_speech"] = self.class_speech_.astype(np.int64)
         return out
 
     @classmethod
@@ -760,17 +807,24 @@ class ShopkeeperPredictor:
                    spatial_head=config["spatial_head"], spatial_groups=config["spatial_groups"],
                    spatial_weights=config["spatial_weights"], spatial_C=config["spatial_C"],
                    event_models=config["event_models"],
-                   weight_scale=config.get("weight_scale"))
+                   weight_scale=config.get("weight_scale"),
+                   speech_head=config.get("speech_head", "nb"),
+                   speech_C=config.get("speech_C", SPEECH_C))
         self.model_ = WeightedNaiveBayes.from_arrays(
             config["action_model"], _unprefixed("action.", arrays))
         self.classes_ = self.model_.classes_
         spatial = config["spatial_model"]
         self.spatial_model_ = None
         if spatial is not None:
-            kind = {"LinearSpatialHead": LinearSpatialHead,
+            kind = {"LinearHead": LinearHead, "LinearSpatialHead": LinearHead,
                     "WeightedNaiveBayes": WeightedNaiveBayes}[spatial["kind"]]
             self.spatial_model_ = kind.from_arrays(spatial, _unprefixed("spatial.", arrays))
             self.class_spatial_ = np.asarray(arrays["class_spatial"], dtype=np.int64)
+        self.speech_model_ = None
+        if config.get("speech_model") is not None:
+            self.speech_model_ = LinearHead.from_arrays(config["speech_model"],
+                                                        _unprefixed("speech.", arrays))
+            self.class_speech_ = np.asarray(arrays["class_speech"], dtype=np.int64)
         return self
 
 

@@ -4,6 +4,13 @@ Zenoh callbacks only copy the sample into a bounded in-memory queue (bounded by 
 bytes); one writer thread validates, maps and writes. When the queue is full the sample is
 dropped, counted, reported in health and written into the file as a ``netrobot.drops``
 metadata record: never silent.
+
+A recorder also says where its file may be missing data for another reason: while its
+session has no link to the rest of the bus (router killed, network down, or not linked yet
+when it started; :class:`netrobot.bus.link.LinkWatcher`), nothing arrives. Each such
+interval is written as ``netrobot.gap`` metadata, once when the link is lost (``state``
+open, so a recorder killed mid-gap still says so) and again when it is back (closed);
+:func:`link_gaps` pairs them and ``netrobot info`` lists them.
 """
 
 from __future__ import annotations
@@ -12,14 +19,18 @@ import collections
 import logging
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import orjson
 import zenoh
+from mcap.reader import make_reader
 
 from netrobot import keys
+from netrobot.bus.link import LinkChange, LinkWatcher
 from netrobot.bus.pubsub import RawSample, to_raw
+from netrobot.errors import RecordingError
 from netrobot.recording.channels import to_entry
 from netrobot.recording.writer import RecordingWriter, RotationPolicy
 from netrobot.service import Service
@@ -27,6 +38,68 @@ from netrobot.service import Service
 log = logging.getLogger(__name__)
 DROPS_META = "netrobot.drops"
 TOTALS_META = "netrobot.recorder"
+GAP_META = "netrobot.gap"
+
+
+@dataclass(frozen=True)
+class LinkGap:
+    """An interval in which a recorder had no link to the bus: its file may miss samples."""
+
+    recorder: str
+    since_ns: int
+    until_ns: int | None
+    """None: the recording ends inside the gap (the recorder was killed while unlinked)."""
+    reason: str
+    """``link_lost``, or ``not_linked_at_start`` (nobody to record from yet)."""
+    remote: str = ""
+    """The transport whose loss opened the gap (``router/<zid>``)."""
+    ended_by: str = ""
+    """``link_restored`` or ``recorder_stopped``; empty while open."""
+
+    @property
+    def duration_s(self) -> float | None:
+        return None if self.until_ns is None else (self.until_ns - self.since_ns) / 1e9
+
+
+def link_gaps(records: Iterable[tuple[str, dict[str, str]]]) -> list[LinkGap]:
+    """The gaps that ``(name, metadata)`` records describe, by start time.
+
+    An open and a closed record of one gap become one (closed) gap; records copied twice
+    (a merge of overlapping inputs) count once.
+    """
+    found: dict[tuple[str, str], LinkGap] = {}
+    for name, data in records:
+        if name != GAP_META:
+            continue
+        try:
+            until = data.get("until_ns") or None
+            gap = LinkGap(
+                data.get("recorder", ""),
+                int(data["since_ns"]),
+                int(until) if until is not None else None,
+                data.get("reason", ""),
+                data.get("remote", ""),
+                data.get("ended_by", ""),
+            )
+        except (KeyError, ValueError):
+            log.warning("ignoring a malformed %s record: %s", GAP_META, data)
+            continue
+        ident = (gap.recorder, data.get("gap", str(gap.since_ns)))
+        if ident not in found or found[ident].until_ns is None:
+            found[ident] = gap
+    return sorted(found.values(), key=lambda g: (g.since_ns, g.recorder))
+
+
+def read_link_gaps(paths: Iterable[str | Path]) -> list[LinkGap]:
+    """The link gaps recorded in these files (rotated files of one recording, or several)."""
+    records: list[tuple[str, dict[str, str]]] = []
+    for path in paths:
+        try:
+            with open(path, "rb") as f:
+                records += [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
+        except Exception as exc:  # mcap raises several unrelated types on damaged files
+            raise RecordingError(f"cannot read metadata of {path}: {exc}") from exc
+    return link_gaps(records)
 
 
 @dataclass(frozen=True)
@@ -68,6 +141,11 @@ class Recorder(Service):
         self._subscribers: list[zenoh.Subscriber] = []
         self._thread: threading.Thread | None = None
         self._logged: set[tuple[str, str]] = set()
+        self._link_events: collections.deque[LinkChange] = collections.deque()
+        self._link: LinkWatcher | None = None
+        self._gap: dict[str, str] | None = None  # the open gap record, written by the writer
+        self._gaps = 0
+        self.counters.track("link_gaps", lambda: self._gaps)
         self.writer = RecordingWriter(
             config.output,
             site=self.site,
@@ -109,11 +187,25 @@ class Recorder(Service):
         self._thread.start()
         for expr in self.config.key_exprs:
             self._subscribers.append(self.session.declare_subscriber(expr, self._on_sample))
+        self._watch_link()
+
+    def _watch_link(self) -> None:
+        try:
+            self._link = LinkWatcher(self.session, self._on_link_change)
+        except (AttributeError, zenoh.ZError) as exc:  # a Zenoh without transport events
+            log.warning("cannot watch the bus link, gaps will not be marked: %s", exc)
+
+    def _on_link_change(self, change: LinkChange) -> None:
+        """On a Zenoh thread: hand the change to the writer thread, which owns the file."""
+        self._link_events.append(change)
+        self._wake.set()
 
     def teardown(self) -> None:
         for sub in self._subscribers:
             sub.undeclare()
         self._subscribers.clear()
+        if self._link is not None:
+            self._link.close()
         with self._lock:  # after this no callback enqueues; the writer drains what is queued
             self._closed = True
         self._unsubscribed.set()
@@ -121,6 +213,9 @@ class Recorder(Service):
         if self._thread is not None:
             self._thread.join()
         self._report_drops()
+        self._report_links()
+        if self._gap is not None:  # stopped while unlinked: the gap lasts to the end
+            self._close_gap(time.time_ns(), "recorder_stopped")
         self.writer.add_metadata(
             TOTALS_META, {k: str(v) for k, v in self.counters.snapshot().items()}
         )
@@ -130,6 +225,8 @@ class Recorder(Service):
         dropped = self.counters["dropped"]
         path = self.writer.path
         message = f"writing {path}" if path else "waiting for samples"
+        if self._link is not None and not self._link.linked:
+            return "degraded", f"no link to the bus, samples may be missing; {message}"
         return ("degraded", f"{dropped} samples dropped; {message}") if dropped else ("ok", message)
 
     # -- writer thread -------------------------------------------------------------------
@@ -141,6 +238,8 @@ class Recorder(Service):
                 self._write(raw)
             if batch:
                 self.counters.incr("recorded", len(batch))
+            if self._link_events:
+                self._report_links()
             now = time.monotonic()
             if now >= next_flush:
                 self._report_drops()
@@ -206,3 +305,33 @@ class Recorder(Service):
                     "reason": "queue_full",
                 },
             )
+
+    # -- link gaps (writer thread, or teardown after it ended) -----------------------------
+    def _report_links(self) -> None:
+        while self._link_events:
+            change = self._link_events.popleft()
+            if not change.linked and self._gap is None:
+                self._open_gap(change, "not_linked_at_start" if change.initial else "link_lost")
+            elif change.linked and self._gap is not None:
+                self._close_gap(change.at_ns, "link_restored")
+
+    def _open_gap(self, change: LinkChange, reason: str) -> None:
+        self._gaps += 1
+        self._gap = {
+            "recorder": self.instance,
+            "gap": str(self._gaps),
+            "since_ns": str(change.at_ns),
+            "reason": reason,
+            "remote": change.remote,
+        }
+        log.warning("recorder %s: no link to the bus (%s); marking a gap", self.instance, reason)
+        self.writer.add_metadata(GAP_META, {**self._gap, "state": "open", "until_ns": ""})
+        self.writer.flush()
+
+    def _close_gap(self, until_ns: int, ended_by: str) -> None:
+        assert self._gap is not None
+        record = {**self._gap, "state": "closed", "until_ns": str(until_ns), "ended_by": ended_by}
+        self._gap = None
+        seconds = (until_ns - int(record["since_ns"])) / 1e9
+        log.warning("recorder %s: bus link back after %.2f s", self.instance, seconds)
+        self.writer.add_metadata(GAP_META, record)

@@ -1,0 +1,160 @@
+"""Does the site's router keep out what it should? Count the samples an untrusted client gets
+through: for the security tests and the fault benchmark.
+
+:func:`probe_unauthorised` opens a client with a given (usually :func:`tamper`-ed) config,
+puts marked samples on keys it should not reach and counts how many a trusted observer
+session receives. It needs no fixed sleeps: the probe client first puts a *barrier* sample
+on ``netrobot/<site>/system/probe/<nonce>`` (open to every authenticated host) until the
+observer sees one, so the route exists, then the marked samples, then a second barrier;
+Zenoh keeps one session's samples in order, so when the second barrier arrives every
+marked sample that the router let through has arrived too.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import threading
+import time
+import uuid
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from netrobot import keys as keyspace
+
+PROBE_MARK = b"netrobot-probe "
+
+
+@dataclass(frozen=True)
+class ProbeResult:
+    """What one probe saw. ``accepted`` is the number that matters: marked samples that
+    reached the observer (0 when the router keeps the probe client out)."""
+
+    connected: bool
+    """The probe client's session opened (authentication and TLS let it in)."""
+    sent: int
+    """Marked samples put (``len(keys) * count``; 0 when it could not connect)."""
+    accepted: int
+    """Marked samples the observer received."""
+    routed: bool
+    """A barrier sample reached the observer: the client could talk on ``system/**``."""
+    error: str = ""
+    """Why the session did not open."""
+
+
+def tamper(config: Mapping[str, Any], *, user: str | None = None,
+           password: str | None = None, ca: str | None = None, cert: str | None = None,
+           key: str | None = None, no_client_cert: bool = False,
+           plain_tcp: bool = False) -> dict[str, Any]:
+    """A copy of a rendered client config with its credentials changed: another user or
+    password, another CA / certificate / key, no client certificate, or plain TCP to the
+    router's port (no TLS at all)."""
+    out: dict[str, Any] = copy.deepcopy(dict(config))
+    transport = out.setdefault("transport", {})
+    if user is not None or password is not None:
+        usrpwd = transport.setdefault("auth", {}).setdefault("usrpwd", {})
+        if user is not None:
+            usrpwd["user"] = user
+        if password is not None:
+            usrpwd["password"] = password
+    tls = transport.setdefault("link", {}).setdefault("tls", {})
+    for name, value in (("root_ca_certificate", ca), ("connect_certificate", cert),
+                        ("connect_private_key", key)):
+        if value is not None:
+            tls[name] = value
+    if no_client_cert:
+        for name in ("connect_certificate", "connect_private_key", "enable_mtls"):
+            tls.pop(name, None)
+    if plain_tcp:
+        transport.pop("link", None)
+        out["connect"]["endpoints"] = [
+            "tcp/" + e.split("/", 1)[1] for e in out["connect"]["endpoints"]]
+    elif not tls:
+        transport["link"].pop("tls")
+    return out
+
+
+def _config(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
+            connect_timeout_ms: int) -> zenoh.Config:
+    if isinstance(attacker, zenoh.Config):
+        conf = attacker
+    elif isinstance(attacker, Mapping):
+        conf = zenoh.Config.from_json5(json.dumps(attacker))
+    else:
+        conf = zenoh.Config.from_file(str(attacker))
+    # fail instead of retrying forever (the rendered configs retry: services outlive routers)
+    conf.insert_json5("connect/timeout_ms", json.dumps(connect_timeout_ms))
+    conf.insert_json5("connect/exit_on_failure", "true")
+    return conf
+
+
+def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
+                       observer: zenoh.Session, keys: Sequence[str], *, site: str,
+                       count: int = 5, timeout_s: float = 5.0,
+                       connect_timeout_ms: int = 2000) -> ProbeResult:
+    """Put ``count`` marked samples on each of ``keys`` (concrete keys) from a client opened
+    with ``attacker`` (a Zenoh config, a dict such as :func:`tamper` returns, or a file)
+    and count how many reach ``observer``, a session allowed to subscribe to them (an
+    unrestricted host's client, or a session in the router process).
+
+    ``timeout_s`` bounds each wait for a barrier; the probe takes about the connection time
+    when the router refuses the client, a few round trips when it admits it, and at most
+    ``2 * timeout_s`` when it admits it but routes nothing from it.
+    """
+    nonce = uuid.uuid4().hex
+    mark = PROBE_MARK + nonce.encode() + b" "
+    barrier_key = f"{keyspace.ROOT}/{site}/system/probe/{nonce}"
+    lock = threading.Lock()
+    accepted = 0
+    barriers: set[bytes] = set()
+
+    def on_marked(sample: zenoh.Sample) -> None:
+        nonlocal accepted
+        if sample.payload.to_bytes().startswith(mark):
+            with lock:
+                accepted += 1
+
+    def on_barrier(sample: zenoh.Sample) -> None:
+        with lock:
+            barriers.add(sample.payload.to_bytes())
+
+    def wait_barrier(tag: bytes, session: zenoh.Session) -> bool:
+        deadline = time.monotonic() + timeout_s
+        next_put = 0.0
+        while time.monotonic() < deadline:
+            with lock:
+                if tag in barriers:
+                    return True
+            if time.monotonic() >= next_put:
+                session.put(barrier_key, tag)
+                next_put = time.monotonic() + 0.1
+            time.sleep(0.01)
+        return False
+
+    subscribers = [observer.declare_subscriber(k, on_marked) for k in dict.fromkeys(keys)]
+    subscribers.append(observer.declare_subscriber(barrier_key, on_barrier))
+    try:
+        try:
+            session = zenoh.open(_config(attacker, connect_timeout_ms))
+        except zenoh.ZError as exc:
+            return ProbeResult(False, 0, 0, False, str(exc).split(" at /")[0])
+        try:
+            routed = wait_barrier(b"before", session)
+            for key in keys:
+                for i in range(count):
+                    session.put(key, mark + str(i).encode())
+            if routed:
+                wait_barrier(b"after", session)
+            else:  # nothing routed from it at all: give stragglers a moment
+                time.sleep(min(0.5, timeout_s))
+        finally:
+            session.close()
+        with lock:
+            return ProbeResult(True, len(keys) * count, accepted, routed)
+    finally:
+        for sub in subscribers:
+            sub.undeclare()
