@@ -140,18 +140,35 @@ class RestartRecovery:
 
 
 class Probe:
-    """A publisher client and a subscriber client: stamps when samples and tokens arrive."""
+    """A publisher client that puts a sample every ``period_s`` (from a thread, through the
+    outage too) and a subscriber client that stamps the first sample and the first token
+    announcement after each :meth:`reset`."""
 
-    def __init__(self, publisher: zenoh.Session, subscriber: zenoh.Session, site: str) -> None:
+    def __init__(
+        self, publisher: zenoh.Session, subscriber: zenoh.Session, site: str,
+        period_s: float = 0.005,
+    ) -> None:
         self.key = keys.key("robot", "state", "fault-probe", site=site)
         token_key = keys.liveliness_key("probe", "fault-probe", site=site)
         self._arrived = threading.Event()
         self._token_seen = threading.Event()
+        self._stop = threading.Event()
         self.sample_at = self.token_at = 0.0
         self.sub = subscribe_samples(subscriber, self.key, self._on_sample)
-        self.token_sub = subscriber.liveliness().declare_subscriber(token_key, self._on_token)
+        self.token_sub = subscriber.liveliness().declare_subscriber(
+            token_key, self._on_token, history=True
+        )
         self.token = publisher.liveliness().declare_token(token_key)
         self.pub = SamplePublisher(publisher, self.key, RobotState.schema_name, source="probe")
+        self._thread = threading.Thread(target=self._publish, args=(period_s,), daemon=True)
+        self._thread.start()
+
+    def _publish(self, period_s: float) -> None:
+        state = RobotState(stamp_ns=0, frame_id="world", source="probe", seq=0,
+                           robot_id="probe", x=0.0, y=0.0, theta_rad=0.0, speaking=False,
+                           moving=False)
+        while not self._stop.wait(period_s):
+            self.pub.put(state)
 
     def _on_sample(self, key: str, sample: object) -> None:
         if not self._arrived.is_set():
@@ -167,26 +184,21 @@ class Probe:
         self._arrived.clear()
         self._token_seen.clear()
 
-    def wait_sample(self, timeout_s: float, period_s: float = 0.01) -> float:
-        """Publish every ``period_s`` until one arrives; ``time.monotonic()`` of arrival."""
-        deadline = time.monotonic() + timeout_s
-        while not self._arrived.is_set():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no sample through the router within {timeout_s} s")
-            self.pub.put(
-                RobotState(
-                    stamp_ns=0, frame_id="world", source="probe", seq=0, robot_id="probe",
-                    x=0.0, y=0.0, theta_rad=0.0, speaking=False, moving=False,
-                )
-            )
-            self._arrived.wait(period_s)
+    def wait_sample(self, timeout_s: float) -> float:
+        """``time.monotonic()`` when the first sample since :meth:`reset` arrived."""
+        if not self._arrived.wait(timeout_s):
+            raise TimeoutError(f"no sample through the router within {timeout_s} s")
         return self.sample_at
 
     def wait_token(self, timeout_s: float) -> float:
-        """``time.monotonic()`` when the publisher's token was (last re)announced."""
+        """``time.monotonic()`` when the publisher's token was first (re)announced."""
         if not self._token_seen.wait(timeout_s):
             raise TimeoutError(f"liveliness token not seen again within {timeout_s} s")
         return self.token_at
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
 
 
 def router_restart_recovery(
@@ -207,14 +219,17 @@ def router_restart_recovery(
         router.start()
         with open_session(settings) as pub_session, open_session(settings) as sub_session:
             probe = Probe(pub_session, sub_session, site)
-            probe.wait_sample(timeout_s)
-            probe.wait_token(timeout_s)
-            router.kill()
-            time.sleep(down_s)
-            probe.reset()
-            started = router.start()
-            arrived = probe.wait_sample(timeout_s)
-            token = probe.wait_token(timeout_s)
+            try:
+                probe.wait_sample(timeout_s)
+                probe.wait_token(timeout_s)
+                router.kill()
+                time.sleep(down_s)
+                probe.reset()  # nothing arrives with the router dead
+                started = router.start()
+                arrived = probe.wait_sample(timeout_s)
+                token = probe.wait_token(timeout_s)
+            finally:
+                probe.close()
     return RestartRecovery(arrived - started, token - started, router.running_at - started)
 
 
