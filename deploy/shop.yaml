@@ -14,7 +14,7 @@ hosts:
     services:
       - {name: router, command: router}
       - {name: recorder, command: record, args: ["-o", "recordings/central"]}
-      - {name: tracker, command: track, args: ["--scenario", "camera-shop"]}
+      - {name: tracker, command: track}
       - {name: segments, command: segments, args: ["--model", "models/current"]}
       - {name: formations, command: formations, args: ["--model", "models/current"]}
       - {name: behave, command: behave, args: ["--model", "models/current"]}
@@ -22,8 +22,11 @@ hosts:
   sensors-1:
     address: 10.0.0.2
     services:
-      - {name: buffer, command: record, args: ["-o", "recordings/sensors-1"]}
-      - {name: kinect-1, command: kinect, args: ["--sensor", "k1"]}
+      # only what its acl lets sensors-1 read: a netrobot/** subscriber would be refused
+      - {name: buffer, command: record,
+         args: ["-o", "recordings/sensors-1", "netrobot/shop1/perception/**"]}
+      - {name: kinect-1, command: kinect, args: ["--sensor", "kinect-1"]}
+      - {name: detect-1, command: detect, args: ["--sensor", "kinect-1"]}
   robot:
     address: 10.0.0.3
     services:

@@ -263,4 +263,4 @@ hosts:
     router_log = (state / "logs" / "router.log").read_text()
     assert "running" in router_log  # the child's own stderr went to its log
     assert json.loads((state / "router.json5").read_text())["listen"]["endpoints"] == [
-        f"tcp/0.0.0.0:{port}"]
+        f"tcp/127.0.0.1:{port}"]

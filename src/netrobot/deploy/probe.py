@@ -97,7 +97,8 @@ def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
                        count: int = 5, timeout_s: float = 5.0,
                        connect_timeout_ms: int = 2000) -> ProbeResult:
     """Put ``count`` marked samples on each of ``keys`` (concrete keys) from a client opened
-    with ``attacker`` (a Zenoh config, a dict such as :func:`tamper` returns, or a file)
+    with ``attacker`` (a dict such as :func:`tamper` returns, a JSON5 file, or a
+    ``zenoh.Config``, which gets a finite ``connect/timeout_ms`` inserted)
     and count how many reach ``observer``, a session allowed to subscribe to them (an
     unrestricted host's client, or a session in the router process).
 

@@ -139,11 +139,11 @@ def router_security(topology: Topology) -> dict[str, Any]:
         paths = cert_paths(topology, topology.router)
         transport["link"] = {
             "protocols": ["tls"],
-            "tls": {"root_ca_certificate": paths.ca, "enable_mtls": False,
+            "tls": {"root_ca_certificate": paths.ca, "enable_mtls": True,
                     "listen_certificate": paths.cert, "listen_private_key": paths.key},
         }
     if sec.auth:
-        pass
+        transport["auth"] = {"usrpwd": {"dictionary_file": users_file_path(topology)}}
     return transport
 
 
