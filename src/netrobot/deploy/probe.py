@@ -27,6 +27,8 @@ import zenoh
 from netrobot import keys as keyspace
 
 PROBE_MARK = b"netrobot-probe "
+ALLOWED = "allowed put"
+"""The key of :func:`attack_site`'s baseline probe."""
 
 
 @dataclass(frozen=True)
@@ -159,3 +161,83 @@ def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
     finally:
         for sub in subscribers:
             sub.undeclare()
+
+
+def attack_site(workdir: str | Path, *, timeout_s: float = 2.0) -> dict[str, ProbeResult]:
+    """A secured site on loopback (site CA, passwords, mutual TLS, default-deny ACL, the
+    router as its own process), attacked every way the security tests try: wrong password,
+    unknown user, another host's password, plain TCP, no client certificate, a certificate
+    of another CA, and the robot putting where its ACL forbids. Name -> what got through;
+    ``ALLOWED`` is the baseline: the robot's put on its own state, which must arrive."""
+    import signal
+    import subprocess
+
+    from netrobot.bus.local import free_port
+    from netrobot.bus.session import SessionSettings, open_session
+    from netrobot.deploy import render, security
+    from netrobot.deploy.commands import service_argv
+    from netrobot.deploy.topology import (
+        AclSpec,
+        HostSpec,
+        SecuritySpec,
+        ServiceSpec,
+        Topology,
+        check,
+    )
+
+    workdir = Path(workdir)
+    site = "attacked"
+    topology = check(Topology(
+        site=site, router="hub",
+        security=SecuritySpec(tls=True, auth=True, certs_dir=str(workdir / "certs"),
+                                       secrets_dir=str(workdir / "secrets")),
+        hosts={"hub": HostSpec(address="127.0.0.1", port=free_port(), services=[
+                   ServiceSpec(name="router", command="router")]),
+               "robot": HostSpec(address="127.0.0.1")},
+        acl={"robot": AclSpec(put=["robot/state/robot-1"])}))
+    security.write_certs(topology, workdir / "certs")
+    security.write_secrets(topology, workdir / "secrets")
+    elsewhere = Topology(site="elsewhere", router="hub", hosts=dict(topology.hosts))
+    security.write_certs(elsewhere, workdir / "other-ca")
+    passwords = security.read_secrets(topology, workdir / "secrets")
+    configs = {host: workdir / f"{host}.json5" for host in ("hub", "robot")}
+    configs["router"] = workdir / "router.json5"
+    configs["hub"].write_text(json.dumps(render.client_config(topology, "hub", passwords)))
+    configs["router"].write_text(json.dumps(render.router_config(topology)))
+    robot = render.client_config(topology, "robot", passwords)
+    other = workdir / "other-ca"
+    attacks = {
+        "wrong password": tamper(robot, password="not-the-password"),
+        "unknown user": tamper(robot, user="intruder"),
+        "another host's password": tamper(robot, password=passwords["hub"]),
+        "plain tcp": tamper(robot, plain_tcp=True),
+        "no client certificate": tamper(robot, no_client_cert=True),
+        "certificate of another CA": tamper(robot, cert=str(other / "robot.pem"),
+                                            key=str(other / "robot.key")),
+        "put outside the acl": robot,
+    }
+    argv = service_argv(topology, "hub", topology.hosts["hub"].services[0], configs["router"])
+    router = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                              text=True)
+    try:
+        line = router.stderr.readline() if router.stderr else ""
+        if "running" not in line:
+            raise RuntimeError(f"the secured router did not start: {line}")
+        observer_settings = SessionSettings(
+            mode="client", config_file=configs["hub"], site=site,
+            overrides=("connect/timeout_ms:10000", "connect/exit_on_failure:true"))
+        forbidden = [f"{keyspace.ROOT}/{site}/perception/track/1"]
+        with open_session(observer_settings) as observer:
+            out = {name: probe_unauthorised(config, observer, forbidden, site=site,
+                                            timeout_s=timeout_s, connect_timeout_ms=1000)
+                   for name, config in attacks.items()}
+            out[ALLOWED] = probe_unauthorised(
+                robot, observer, [f"{keyspace.ROOT}/{site}/robot/state/robot-1"], site=site,
+                timeout_s=timeout_s, connect_timeout_ms=1000)
+            return out
+    finally:
+        router.send_signal(signal.SIGINT)
+        try:
+            router.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            router.kill()

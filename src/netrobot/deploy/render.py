@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from netrobot.deploy import security, systemd
+from netrobot.deploy.commands import ROUTER_COMMAND
 from netrobot.deploy.topology import Topology
 
 RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
@@ -36,21 +37,56 @@ CLIENT = "client.json5"
 ROUTER = "router.json5"
 
 
+def has_edge_router(topology: Topology, host: str) -> bool:
+    """Whether ``host`` (not the site router's) runs its own router: an edge router."""
+    return host != topology.router and any(
+        s.command == ROUTER_COMMAND for s in topology.host(host).services)
+
+
+def _retrying(endpoint: str) -> dict[str, Any]:
+    return {"endpoints": [endpoint], "timeout_ms": -1, "exit_on_failure": False,
+            "retry": dict(RETRY)}
+
+
 def client_config(topology: Topology, host: str,
                   secrets: Mapping[str, str] | None = None) -> dict[str, Any]:
     """The Zenoh config of ``host``'s services (client mode, connected to the router).
 
-    ``secrets``: host -> password, needed when ``security.auth`` is on (a clear
-    :class:`ConfigError` otherwise, rather than a session that never authenticates).
+    On a host with an edge router they connect to it on loopback (plain TCP: the link never
+    leaves the host), so they keep talking to each other, and its buffer recorder keeps
+    recording, while the host is cut off from the site. ``secrets``: host -> password,
+    needed when ``security.auth`` is on (a clear :class:`ConfigError` otherwise, rather
+    than a session that never authenticates).
     """
-    topology.host(host)
+    scouting = {"multicast": {"enabled": False}}
+    if has_edge_router(topology, host):
+        local = f"tcp/127.0.0.1:{topology.host(host).port}"
+        return {"mode": "client", "connect": _retrying(local), "scouting": scouting}
     config: dict[str, Any] = {
         "mode": "client",
-        "connect": {"endpoints": [topology.router_endpoint(from_host=host)],
-                    "timeout_ms": -1, "exit_on_failure": False, "retry": dict(RETRY)},
+        "connect": _retrying(topology.router_endpoint(from_host=host)),
+        "scouting": scouting,
+    }
+    transport = security.client_security(topology, host, secrets)
+    if transport:
+        config["transport"] = transport
+    return config
+
+
+def edge_router_config(topology: Topology, host: str,
+                       secrets: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """A host's own router: listens on loopback for the host's services and links to the
+    site router as the host (its TLS certificate, user and password; the site's ACL for
+    the host applies to what crosses that link)."""
+    config: dict[str, Any] = {
+        "mode": "router",
+        "listen": {"endpoints": [f"tcp/127.0.0.1:{topology.host(host).port}"]},
+        "connect": _retrying(topology.router_endpoint(from_host=host)),
         "scouting": {"multicast": {"enabled": False}},
     }
     transport = security.client_security(topology, host, secrets)
+    if "link" in transport:  # TLS to the site, plain TCP on loopback
+        transport["link"]["protocols"] = ["tls", "tcp"]
     if transport:
         config["transport"] = transport
     return config
@@ -98,6 +134,8 @@ def render_host(topology: Topology, host: str, secrets: Mapping[str, str] | None
     files = {CLIENT: to_json5(client_config(topology, host, secrets), comment)}
     if host == topology.router:
         files[ROUTER] = to_json5(router_config(topology), comment)
+    elif has_edge_router(topology, host):
+        files[ROUTER] = to_json5(edge_router_config(topology, host, secrets), comment)
     for name, text in systemd.host_units(topology, host, config_root=config_root,
                                          executable=executable).items():
         files[f"systemd/{name}"] = text
@@ -118,4 +156,4 @@ def render(topology: Topology, secrets: Mapping[str, str] | None = None, *,
 
 def is_secret(path: str, topology: Topology) -> bool:
     """Whether a rendered file holds a password (written 0600)."""
-    return topology.security.auth and path.rsplit("/", 1)[-1] == CLIENT
+    return topology.security.auth and path.rsplit("/", 1)[-1] in (CLIENT, ROUTER)

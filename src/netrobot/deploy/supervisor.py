@@ -203,7 +203,10 @@ class Supervisor:
         self.state_dir.mkdir(parents=True, exist_ok=True)
         docs = {"client.json5": render.client_config(self.topology, self.host)}
         if "router.json5" in needed:
-            docs["router.json5"] = render.router_config(self.topology)
+            docs["router.json5"] = (
+                render.edge_router_config(self.topology, self.host)
+                if render.has_edge_router(self.topology, self.host)
+                else render.router_config(self.topology))
         paths = {}
         for name, doc in docs.items():
             path = self.state_dir / name

@@ -8,8 +8,9 @@ over ``RestartSteps=`` to ``RestartMaxDelaySec=`` 30 s (systemd >= 254; older on
 the two keys with a warning and restart every second), and the start limit (30 starts in
 5 minutes) stops a crash loop there. ``restart: true`` services restart whenever they
 exit, ``restart: false`` ones only when they fail. Every service wants the network and,
-on the router host, the router unit: ``Wants=`` not ``Requires=``, since clients reconnect
-by themselves and a router restart should not restart everything.
+on a host with a router (the site's, or its own edge router), the router unit: ``Wants=``
+not ``Requires=``, since clients reconnect by themselves and a router restart should not
+restart everything.
 
 Pure: text out, deterministic (sorted), so a test can compare it.
 """
@@ -83,7 +84,7 @@ def service_unit(topology: Topology, host: str, service: ServiceSpec, *,
     """The ``netrobot-<service>.service`` text."""
     spec = topology.host(host)
     after = ["network-online.target"]
-    if host == topology.router and service.command != ROUTER_COMMAND:
+    if service.command != ROUTER_COMMAND:  # the site's or the host's own router
         after += [unit_name(s) for s in spec.services if s.command == ROUTER_COMMAND]
     env = {"PYTHONUNBUFFERED": "1", **service.env}
     argv = exec_argv(topology, host, service, config_root=config_root, executable=executable)
