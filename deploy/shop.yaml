@@ -22,6 +22,9 @@ hosts:
   sensors-1:
     address: 10.0.0.2
     services:
+      # its own edge router: cut off from the site, its services still talk and its
+      # buffer still records (netrobot merge joins the buffer and the central recording)
+      - {name: router, command: router}
       # only what its acl lets sensors-1 read: a netrobot/** subscriber would be refused
       - {name: buffer, command: record,
          args: ["-o", "recordings/sensors-1", "netrobot/shop1/perception/**"]}
@@ -30,6 +33,9 @@ hosts:
   robot:
     address: 10.0.0.3
     services:
+      - {name: router, command: router}
+      - {name: buffer, command: record,
+         args: ["-o", "recordings/robot", "netrobot/shop1/robot/**"]}
       - {name: robot, command: robot, args: ["--id", "robot-1", "--scenario", "camera-shop"]}
 acl:
   sensors-1:
@@ -37,4 +43,5 @@ acl:
     subscribe: ["perception/**"]
   robot:
     put: ["robot/state/robot-1"]
-    subscribe: ["behaviour/action/robot-1", "perception/**", "behaviour/customer_action/**"]
+    subscribe: ["behaviour/action/robot-1", "perception/**", "behaviour/customer_action/**",
+                "robot/**"]

@@ -46,7 +46,8 @@ def test_the_file_tree(shop, files):
         expected.add(f"{host}/client.json5")
         expected |= {f"{host}/systemd/netrobot-{s.name}.service" for s in spec.services}
         expected.add(f"{host}/systemd/netrobot.target")
-    expected.add("compute/router.json5")
+        if any(s.command == "router" for s in spec.services):  # the site's or an edge router
+            expected.add(f"{host}/router.json5")
     assert set(files) == expected
     assert list(files) == sorted(files)
     assert render.render(shop, SECRETS) == files  # deterministic
@@ -73,7 +74,8 @@ def test_units_run_the_service_commands_with_backoff(shop, files):
             assert unit_value(text, "PartOf") == ["netrobot.target"]
             assert unit_value(text, "WantedBy") == ["netrobot.target"]
             after = ["network-online.target"]
-            if host == "compute" and service.command != "router":
+            has_router = any(s.command == "router" for s in spec.services)
+            if has_router and service.command != "router":  # the host's router first
                 after.append("netrobot-router.service")
             assert unit_value(text, "After") == [" ".join(after)]
             assert unit_value(text, "Wants") == [" ".join(after)]
@@ -109,12 +111,26 @@ def test_zenoh_accepts_the_configs(shop, files):
             assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
 
 
+def _json(files, path):
+    return json.loads(files[path].split("\n", 1)[1])
+
+
 def test_client_configs_reach_the_router_with_tls_and_their_password(files):
-    for host, address in (("compute", "127.0.0.1"), ("sensors-1", "10.0.0.1"),
-                          ("robot", "10.0.0.1")):
-        conf = json.loads(files[f"{host}/client.json5"].split("\n", 1)[1])
-        assert conf["mode"] == "client"
-        assert conf["connect"]["endpoints"] == [f"tls/{address}:7447"]
+    """The compute host's services reach the site router on loopback; the other hosts'
+    through their edge router, which links to the site with the host's credentials."""
+    compute = _json(files, "compute/client.json5")
+    assert compute["connect"]["endpoints"] == ["tls/127.0.0.1:7447"]
+    for host in ("sensors-1", "robot"):
+        local = _json(files, f"{host}/client.json5")
+        assert local["mode"] == "client" and "transport" not in local  # never leaves the host
+        assert local["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"]
+        edge = _json(files, f"{host}/router.json5")
+        assert edge["mode"] == "router"
+        assert edge["listen"]["endpoints"] == ["tcp/127.0.0.1:7447"]
+        assert edge["connect"]["endpoints"] == ["tls/10.0.0.1:7447"]
+        assert edge["transport"]["link"]["protocols"] == ["tls", "tcp"]
+    for host, conf in (("compute", compute), ("sensors-1", _json(files, "sensors-1/router.json5")),
+                       ("robot", _json(files, "robot/router.json5"))):
         assert conf["transport"]["auth"]["usrpwd"] == {"user": host,
                                                       "password": SECRETS[host]}
         assert conf["transport"]["link"]["tls"] == {
@@ -142,7 +158,7 @@ def test_router_config_listens_with_tls_users_and_acl(files):
     assert "put" in rules["robot-put"]["messages"]
     assert rules["robot-subscribe"]["key_exprs"] == [
         "netrobot/shop1/behaviour/action/robot-1", "netrobot/shop1/behaviour/customer_action/**",
-        "netrobot/shop1/perception/**"]
+        "netrobot/shop1/perception/**", "netrobot/shop1/robot/**"]
     assert rules["system"]["key_exprs"] == ["netrobot/shop1/system/**"]
     assert {"liveliness_token", "liveliness_query", "put", "declare_subscriber"} <= set(
         rules["system"]["messages"])

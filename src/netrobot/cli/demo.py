@@ -250,7 +250,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
               show_default=True, help="Directory for the recording, logs and the plot.")
 @click.option("--customers", type=int, default=3, show_default=True,
               help="Customers the robot serves.")
-@click.option("--interactions", type=int, default=60, show_default=True,
+@click.option("--interactions", type=int, default=200, show_default=True,
               help="Simulated human-human interactions to train on (cached).")
 @click.option("--speed", type=float, default=3.0, show_default=True,
               help="Simulated time per wall-clock second.")
