@@ -152,6 +152,9 @@ def test_services_started_before_the_router_link_when_it_comes(tmp_path):
                         return recorder.counters["received"] > 0
 
                     wait_until(recorded, timeout=15, what="client -> router -> peer recorder")
+                # the transport event that closes the gap may trail the first sample
+                wait_until(lambda: recorder.status()[0] != "degraded", timeout=15,
+                           what="the recorder sees its link")
     [gap] = read_link_gaps(recorder.writer.paths)
     assert gap.reason == "not_linked_at_start" and gap.ended_by == "link_restored"
 

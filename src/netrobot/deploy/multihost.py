@@ -39,8 +39,10 @@ SITE = "lab"
 ROBOT_ID = "robot-1"
 
 
-def lab_topology(lab: NetnsLab, recordings: Path) -> dict[str, Any]:
-    """The three-host shop as topology data (see ``deploy/shop.yaml`` for the real one)."""
+def lab_topology(lab: NetnsLab, recordings: Path, secure_dir: Path | None = None
+                 ) -> dict[str, Any]:
+    """The three-host shop as topology data (see ``deploy/shop.yaml`` for the real one);
+    with ``secure_dir``, mutual TLS, passwords and the robot's ACL, material under it."""
     def host(name: str, *services: dict[str, Any]) -> dict[str, Any]:
         return {"address": lab.addresses[name], "port": 7447, "services": list(services)}
 
@@ -49,7 +51,16 @@ def lab_topology(lab: NetnsLab, recordings: Path) -> dict[str, Any]:
                 "args": ["-o", str(recordings / name), "--flush-interval-s", "0.2"]}
 
     router = {"name": "router", "command": "router"}
+    secured: dict[str, Any] = {}
+    if secure_dir is not None:
+        secured = {
+            "security": {"tls": True, "auth": True, "certs_dir": str(secure_dir / "certs"),
+                         "secrets_dir": str(secure_dir / "secrets")},
+            "acl": {"robot": {"put": [f"robot/state/{ROBOT_ID}", "robot/**"],
+                              "subscribe": [f"behaviour/action/{ROBOT_ID}", "robot/**"]}},
+        }
     return {
+        **secured,
         "site": SITE, "router": "compute",
         "hosts": {
             "compute": host("compute", router, record("compute")),
@@ -82,9 +93,12 @@ class CutResult:
 class _Observer:
     """The test's seat on the bridge: sends robot actions, watches the robot's state."""
 
-    def __init__(self, lab: NetnsLab, period_s: float) -> None:
+    def __init__(self, lab: NetnsLab, period_s: float, secure_dir: Path | None = None) -> None:
+        proto = "tcp" if secure_dir is None else "tls"
+        config = None if secure_dir is None else secure_dir / "rendered/compute/client.json5"
         settings = SessionSettings(
-            mode="client", connect=(f"tcp/{lab.addresses['compute']}:7447",), site=SITE,
+            mode="client", connect=(f"{proto}/{lab.addresses['compute']}:7447",), site=SITE,
+            config_file=config,
             # the site router may still be starting: keep trying for a minute, then fail
             overrides=("connect/timeout_ms:60000", "connect/exit_on_failure:false",
                        "connect/retry:{period_init_ms:250,period_max_ms:1000}"))
@@ -141,25 +155,51 @@ def _wait(condition, timeout_s: float, poll_s: float = 0.05) -> float | None:
     return None
 
 
+def _secure(topology_path: Path, secure_dir: Path) -> Path:
+    """Certificates, passwords and rendered configs, as an integrator makes them."""
+    from netrobot.deploy import render, security
+    from netrobot.deploy.topology import load_topology
+
+    topology = load_topology(topology_path)
+    security.write_certs(topology, secure_dir / "certs")
+    security.write_secrets(topology, secure_dir / "secrets")
+    secrets = security.read_secrets(topology, secure_dir / "secrets")
+    rendered = secure_dir / "rendered"
+    for rel, text in render.render(topology, secrets).items():
+        path = rendered / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return rendered
+
+
 def run_link_cut(workdir: Path, *, cut_host: str = "robot", cut_s: float = 30.0,
                  settle_s: float = 3.0, action_period_s: float = 0.25,
-                 start_timeout_s: float = 90.0, log=None) -> CutResult:
-    """Bring the lab up, cut ``cut_host`` for ``cut_s``, restore, stop, merge, count."""
+                 start_timeout_s: float = 90.0, secure: bool = False, log=None) -> CutResult:
+    """Bring the lab up, cut ``cut_host`` for ``cut_s``, restore, stop, merge, count.
+
+    ``secure``: the shop with mutual TLS, passwords and an ACL, configs rendered by
+    ``netrobot deploy`` and run by ``netrobot up --config-dir``; the observer is the compute
+    host (its certificate and password)."""
     say = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     recordings = workdir / "recordings"
     topology_path = workdir / "lab.yaml"
     timings: dict[str, float] = {}
     with NetnsLab(HOSTS) as lab:
-        topology_path.write_bytes(msgspec.yaml.encode(lab_topology(lab, recordings)))
+        secure_dir = workdir / "secure" if secure else None
+        topology_path.write_bytes(msgspec.yaml.encode(lab_topology(lab, recordings,
+                                                                   secure_dir)))
+        extra: list[str] = []
+        if secure_dir is not None:
+            extra = ["--config-dir", str(_secure(topology_path, secure_dir))]
         procs = {h: subprocess.Popen(
             lab.command(h, [sys.executable, "-m", "netrobot", "up", str(topology_path),
-                            "--host", h, "--state-dir", str(workdir / "state" / h)]),
+                            "--host", h, "--state-dir", str(workdir / "state" / h), *extra]),
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for h in HOSTS}
         observer = None
         try:
             t0 = time.monotonic()
             say("lab: waiting for the robot to execute actions")
-            observer = _Observer(lab, action_period_s)
+            observer = _Observer(lab, action_period_s, secure_dir)
             started = _wait(lambda: observer.executing_since(t0), start_timeout_s)
             if started is None:
                 raise TimeoutError("the robot never executed an action from the compute host")

@@ -33,9 +33,9 @@ import re
 from pathlib import Path
 
 import msgspec
-import msgspec.yaml
 
 from netrobot.errors import ConfigError
+from netrobot.yamlfile import read_yaml
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9-]{0,62}$")
 """Host and service names: they become systemd unit names, Zenoh users and file names."""
@@ -135,13 +135,4 @@ def check(topology: Topology, origin: str = "topology") -> Topology:
 
 def load_topology(path: str | Path) -> Topology:
     """Read and validate a topology YAML file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"topology file {path} does not exist")
-    try:
-        topology = msgspec.yaml.decode(path.read_bytes(), type=Topology)
-    except msgspec.ValidationError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-    except msgspec.DecodeError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    return check(topology, str(path))
+    return check(read_yaml(path, Topology, "topology"), str(path))

@@ -18,6 +18,7 @@ import msgspec
 import msgspec.yaml
 
 from netrobot.errors import ConfigError
+from netrobot.yamlfile import read_yaml
 
 
 class _Spec(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -330,12 +331,4 @@ def load_scenario(name_or_path: str | Path = "camera-shop") -> Scenario:
         path = scenario_dir() / f"{name_or_path}.yaml"
         if not path.is_file():
             raise ConfigError(f"no scenario named {name_or_path!r}; shipped: {builtin_scenarios()}")
-    if not path.is_file():
-        raise ConfigError(f"scenario file {path} does not exist")
-    try:
-        scenario = msgspec.yaml.decode(path.read_bytes(), type=Scenario)
-    except msgspec.ValidationError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-    except msgspec.DecodeError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    return check(scenario, str(path))
+    return check(read_yaml(path, Scenario, "scenario"), str(path))
