@@ -9,8 +9,9 @@ router keeps intruders out (issue 8).
 - ``link_cut_recovery_s``, ``lost_samples``: three hosts as network namespaces (compute with
   the site router and central recorder; sensors and robot, each with an edge router and a
   buffer recorder), every service started by ``netrobot up`` from a topology; the robot's
-  link is cut for ``--cut-s`` and restored. Recovery: restored -> the robot executes an
-  action sent after that. Lost: samples published on the hosts (per-publisher ``seq``)
+  link is cut for ``--cut-s`` and restored (mutual TLS, passwords and the robot's ACL as
+  ``netrobot deploy`` renders them; ``--plain`` without). Recovery: restored -> the robot
+  executes an action sent after that. Lost: samples published on the hosts (per-publisher ``seq``)
   that are in no recording once the central and buffer recordings are merged;
   ``central_missing`` beside it is the same count for the central recording alone (what the
   buffers saved). Needs root and iproute2; otherwise these are null with ``skipped``.
@@ -53,18 +54,18 @@ def router_restarts(n: int) -> dict[str, float]:
             "router_start_s": round(statistics.mean(r.router_start_s for r in runs), 3)}
 
 
-def link_cut(cut_s: float) -> dict[str, object]:
+def link_cut(cut_s: float, secure: bool) -> dict[str, object]:
     from netrobot.deploy.multihost import run_link_cut
     from netrobot.deploy.netns import NamespaceError
 
     with tempfile.TemporaryDirectory(prefix="netrobot-faults-") as tmp:
         try:
-            r = run_link_cut(Path(tmp), cut_s=cut_s, log=_say)
+            r = run_link_cut(Path(tmp), cut_s=cut_s, secure=secure, log=_say)
         except NamespaceError as exc:
             return {"link_cut_recovery_s": None, "lost_samples": None, "skipped": str(exc)}
     return {"link_cut_recovery_s": None if r.recovery_s is None else round(r.recovery_s, 3),
             "lost_samples": r.lost_samples, "central_missing": r.central_missing,
-            "cut_s": cut_s, "crashed_services": len(r.crashed),
+            "cut_s": cut_s, "secure": secure, "crashed_services": len(r.crashed),
             "supervisor_exit_codes": r.exit_codes}
 
 
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--restarts", type=int, default=3, help="Router kill/restart cycles.")
     p.add_argument("--cut-s", type=float, default=30.0, help="How long the link is cut.")
     p.add_argument("--no-netns", action="store_true", help="Skip the three-host link cut.")
+    p.add_argument("--plain", action="store_true",
+                   help="The three hosts without TLS, passwords and ACL (default: secured).")
     args = p.parse_args(argv)
     started = time.perf_counter()
     result: dict[str, object] = {}
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
         result.update({"link_cut_recovery_s": None, "lost_samples": None,
                        "skipped": "--no-netns"})
     else:
-        result.update(link_cut(args.cut_s))
+        result.update(link_cut(args.cut_s, secure=not args.plain))
     result.update(attacks())
     recoveries = [result["router_restart_recovery_s"], result["link_cut_recovery_s"]]
     result["bar_met"] = bool(all(r is not None and r <= 5.0 for r in recoveries)

@@ -122,17 +122,23 @@ def test_client_configs_reach_the_router_with_tls_and_their_password(files):
     assert compute["connect"]["endpoints"] == ["tls/127.0.0.1:7447"]
     for host in ("sensors-1", "robot"):
         local = _json(files, f"{host}/client.json5")
-        assert local["mode"] == "client" and "transport" not in local  # never leaves the host
+        assert local["mode"] == "client"
+        # the host's password for its own router; no TLS: the link never leaves the host
+        assert local["transport"] == {"auth": {"usrpwd": {"user": host,
+                                                          "password": SECRETS[host]}}}
         assert local["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"]
         edge = _json(files, f"{host}/router.json5")
         assert edge["mode"] == "router"
         assert edge["listen"]["endpoints"] == ["tcp/127.0.0.1:7447"]
         assert edge["connect"]["endpoints"] == ["tls/10.0.0.1:7447"]
         assert edge["transport"]["link"]["protocols"] == ["tls", "tcp"]
+        assert edge["transport"]["auth"]["usrpwd"]["dictionary_file"] == (
+            f"/etc/netrobot/secrets/{host}.users")
     for host, conf in (("compute", compute), ("sensors-1", _json(files, "sensors-1/router.json5")),
                        ("robot", _json(files, "robot/router.json5"))):
-        assert conf["transport"]["auth"]["usrpwd"] == {"user": host,
-                                                      "password": SECRETS[host]}
+        usrpwd = {k: v for k, v in conf["transport"]["auth"]["usrpwd"].items()
+                  if k != "dictionary_file"}
+        assert usrpwd == {"user": host, "password": SECRETS[host]}
         assert conf["transport"]["link"]["tls"] == {
             "root_ca_certificate": "/etc/netrobot/certs/ca.pem",
             "connect_certificate": f"/etc/netrobot/certs/{host}.pem",

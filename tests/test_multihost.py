@@ -1,6 +1,7 @@
 """Three hosts on one machine (network namespaces): the compute PC's site router and
 recorder, a sensor PC and the robot, each with its own edge router and buffer recorder,
-every service started from the topology by ``netrobot up``. The robot's cable is pulled for
+every service started from the topology by ``netrobot up`` with the configs ``netrobot
+deploy`` renders (mutual TLS, passwords, the robot's ACL). The robot's cable is pulled for
 30 s and put back. Skips cleanly where namespaces cannot be made (not root, no iproute2)."""
 
 import os
@@ -27,7 +28,7 @@ pytestmark = pytest.mark.skipif(not _namespaces_work(),
 
 
 def test_a_cut_robot_link_recovers_and_the_buffers_keep_every_sample(tmp_path):
-    result = run_link_cut(tmp_path, cut_host="robot", cut_s=30.0)
+    result = run_link_cut(tmp_path, cut_host="robot", cut_s=30.0, secure=True)
     # the robot executes actions sent after the link came back
     assert result.recovery_s is not None and result.recovery_s < 10.0, result
     # nothing crashed: every supervisor stopped cleanly, no service exited on its own

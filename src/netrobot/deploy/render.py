@@ -52,16 +52,20 @@ def client_config(topology: Topology, host: str,
                   secrets: Mapping[str, str] | None = None) -> dict[str, Any]:
     """The Zenoh config of ``host``'s services (client mode, connected to the router).
 
-    On a host with an edge router they connect to it on loopback (plain TCP: the link never
-    leaves the host), so they keep talking to each other, and its buffer recorder keeps
-    recording, while the host is cut off from the site. ``secrets``: host -> password,
-    needed when ``security.auth`` is on (a clear :class:`ConfigError` otherwise, rather
-    than a session that never authenticates).
+    On a host with an edge router they connect to it on loopback (plain TCP, the host's
+    user and password: the link never leaves the host), so they keep talking to each
+    other, and its buffer recorder keeps recording, while the host is cut off from the
+    site. ``secrets``: host -> password, needed when ``security.auth`` is on (a clear
+    :class:`ConfigError` otherwise, rather than a session that never authenticates).
     """
     scouting = {"multicast": {"enabled": False}}
     if has_edge_router(topology, host):
         local = f"tcp/127.0.0.1:{topology.host(host).port}"
-        return {"mode": "client", "connect": _retrying(local), "scouting": scouting}
+        config = {"mode": "client", "connect": _retrying(local), "scouting": scouting}
+        auth = security.client_security(topology, host, secrets).get("auth")
+        if auth:  # a router with a password accepts only clients that have one
+            config["transport"] = {"auth": auth}
+        return config
     config: dict[str, Any] = {
         "mode": "client",
         "connect": _retrying(topology.router_endpoint(from_host=host)),
@@ -87,6 +91,9 @@ def edge_router_config(topology: Topology, host: str,
     transport = security.client_security(topology, host, secrets)
     if "link" in transport:  # TLS to the site, plain TCP on loopback
         transport["link"]["protocols"] = ["tls", "tcp"]
+    if "auth" in transport:  # its own host's services, on loopback
+        transport["auth"]["usrpwd"]["dictionary_file"] = security.host_users_file_path(
+            topology, host)
     if transport:
         config["transport"] = transport
     return config

@@ -88,6 +88,12 @@ def users_file_path(topology: Topology) -> str:
     return str(PurePosixPath(topology.security.secrets_dir) / USERS_FILE)
 
 
+def host_users_file_path(topology: Topology, host: str) -> str:
+    """An edge router's dictionary: its own host's ``user:password`` only, so the host's
+    services (which carry the host's credentials) may connect to it on loopback."""
+    return str(PurePosixPath(topology.security.secrets_dir) / f"{host}.users")
+
+
 def host_names(topology: Topology, host: str) -> list[str]:
     """The names a host's certificate is valid for: its address, its name and loopback (the
     router host's own services reach the router through 127.0.0.1)."""
@@ -342,19 +348,24 @@ def users_file(passwords: Mapping[str, str]) -> str:
 
 def write_secrets(topology: Topology, out_dir: str | Path, *, force: bool = False
                   ) -> list[Path]:
-    """``<host>.password`` for every host (kept when present, unless ``force``) and the
-    router's ``users.txt`` built from them (rewritten when it would change); all 0600."""
+    """``<host>.password`` for every host (kept when present, unless ``force``), the
+    router's ``users.txt`` built from them and ``<host>.users`` (just that host) for every
+    host with an edge router (rewritten when they would change); all 0600."""
     out = Path(out_dir)
     written = []
     for host in sorted(topology.hosts):
         path = out / f"{host}.password"
         if _write_new(path, (new_password() + "\n").encode(), private=True, force=force):
             written.append(path)
-    users = out / USERS_FILE
-    text = users_file(read_secrets(topology, out))
-    if not users.exists() or users.read_text() != text:
-        _write_new(users, text.encode(), private=True, force=True)
-        written.append(users)
+    passwords = read_secrets(topology, out)
+    dictionaries = {out / USERS_FILE: users_file(passwords)}
+    for host, spec in topology.hosts.items():
+        if host != topology.router and any(s.command == "router" for s in spec.services):
+            dictionaries[out / f"{host}.users"] = users_file({host: passwords[host]})
+    for path, text in sorted(dictionaries.items()):
+        if not path.exists() or path.read_text() != text:
+            _write_new(path, text.encode(), private=True, force=True)
+            written.append(path)
     return written
 
 
