@@ -239,3 +239,16 @@ def test_unit_quoting_env_restart_and_layout_options():
     assert sorted(files) == ["a/client.json5", "a/router.json5",
                              "a/systemd/netrobot-once.service",
                              "a/systemd/netrobot-router.service", "a/systemd/netrobot.target"]
+
+
+def test_secrets_give_each_edge_router_a_dictionary_of_its_own_host(shop, tmp_path):
+    from netrobot.deploy import security
+
+    security.write_secrets(shop, tmp_path)
+    passwords = security.read_secrets(shop, tmp_path)
+    site_users = (tmp_path / "users.txt").read_text().splitlines()
+    assert sorted(u.split(":")[0] for u in site_users) == sorted(shop.hosts)
+    for host in ("sensors-1", "robot"):  # the hosts with an edge router in shop.yaml
+        assert (tmp_path / f"{host}.users").read_text() == f"{host}:{passwords[host]}\n"
+        assert (tmp_path / f"{host}.users").stat().st_mode & 0o777 == 0o600
+    assert not (tmp_path / "compute.users").exists()  # the site router reads users.txt
