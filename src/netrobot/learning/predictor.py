@@ -122,14 +122,26 @@ def placed_utterances(
     A cluster groups what the shopkeeper says alike ("it's 650 dollars", "this one costs 400
     dollars": both state a price); which product it is about is in the action's place. The
     robot presenting the Panasonic must say the Panasonic's price, so each (class, place)
-    with ``min_support`` members gets the typical member said there. Junk and silent classes
-    (``spoken[class]`` is NONE) get none: the robot says nothing for them anyway.
+    with ``min_support`` members gets the member said there that is most like the others
+    and like the cluster's typical utterance (which keeps misrecognised members out). Junk
+    and silent classes (``spoken[class]`` is NONE) get none: the robot says nothing for
+    them anyway.
     """
     members: dict[tuple[str, str], list[str]] = {}
     for action, text in zip(actions, texts, strict=True):
         if spoken.get(action.speech, NONE) != NONE:
             members.setdefault((action.speech, place_of(action)), []).append(text)
-    return {k: typical_utterance(v) for k, v in members.items() if len(v) >= min_support}
+    return {k: _anchored_typical(v, spoken[k[0]]) for k, v in members.items()
+            if len(v) >= min_support}
+
+
+def _anchored_typical(texts: Sequence[str], anchor: str) -> str:
+    """The member most like the others and like ``anchor`` (the cluster's typical
+    utterance): the cluster's way of saying it, said here, not a misrecognised member."""
+    sets = [speech_terms(t, bigrams=False) for t in texts]
+    ref = speech_terms(anchor, bigrams=False)
+    scores = [sum(_jaccard(s, o) for o in sets) + _jaccard(s, ref) for s in sets]
+    return texts[int(np.argmax(scores))]
 
 
 class _Utterances:
