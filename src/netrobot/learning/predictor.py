@@ -621,7 +621,7 @@ class ShopkeeperPredictor:
        decisive. Measured (``python bench/answers.py``, right product and attribute in
        answers to held-out questions of the two-attribute simulated shop): NB 0.835, NB
        with halved history weights 0.934, linear 1.0. Real data, grouped 5-fold, own
-       clusters: speech similarity 0.268 (NB, halved) -> 0.297, repeated offers 0.2 % ->
+       clusters: speech similarity 0.268 (NB, halved) -> 0.295, repeated offers 0.2 % ->
        0.8 % (the humans: 1.5 %); with the dataset's reference clusters 0.266 -> 0.284,
        repeated offers 2.1 % -> 1.4 % (the paper's model: 2.2 %).
 
