@@ -323,3 +323,14 @@ def test_a_class_is_said_the_way_it_was_said_at_the_predicted_place() -> None:
 def test_the_place_of_an_action_is_its_target_else_where_the_robot_stands() -> None:
     assert place_of(OFFER_CANON) == "CANON"
     assert place_of(STAY) == "SERVICE_COUNTER"
+
+
+def test_a_model_saved_before_the_linear_head_was_renamed_still_loads() -> None:
+    """Spatial heads were saved as kind "LinearSpatialHead"; such models load unchanged."""
+    rows, y = no_thanks_toy()
+    model = ShopkeeperPredictor().fit(rows, y)
+    config = json.loads(json.dumps(model.to_config()))
+    assert config["spatial_model"]["kind"] == "LinearHead"
+    config["spatial_model"]["kind"] = "LinearSpatialHead"
+    old = ShopkeeperPredictor.from_arrays(config, model.to_arrays())
+    assert old.predict_with_confidence(rows) == model.predict_with_confidence(rows)
