@@ -14,6 +14,8 @@ that product's value of the asked attribute (``Scenario.answers_right``).
   typical utterance said at the predicted place (what ``placed_utterances`` adds).
 - ``turn_context_rate`` (baseline): clusters of the shopkeeper's words joined with the
   customer turn they answer (``context_weight=1``, the clusterer's previous default).
+- ``nb_rate`` (baseline): the speech element by the paper's naive Bayes
+  (``speech_head="nb"``) instead of the linear head.
 
 The last stdout line is one JSON object; progress goes to stderr.
 """
@@ -104,12 +106,17 @@ def main(argv: list[str] | None = None) -> None:
     turn = ShopkeeperModel(kind="improved", scenario=shop.name, stops=data.stops,
                            clusterer_params={"context_weight": 1.0}).fit(data.rows)
     with_turn, _ = _score(shop, turn, held_out, lambda q: q.utterance)
+    print("training with the naive Bayes speech element ...", file=sys.stderr)
+    nb = ShopkeeperModel(kind="improved", scenario=shop.name, stops=data.stops,
+                         predictor_params={"speech_head": "nb"}).fit(data.rows)
+    with_nb, _ = _score(shop, nb, held_out, lambda q: q.utterance)
     result = {
         "shop": args.shop, "train_interactions": args.train, "test_interactions": args.test,
         "questions": n, "right_answers": right,
         "right_answer_rate": round(right / n, 4) if n else None,
         "unplaced_rate": round(unplaced / n, 4) if n else None,
         "turn_context_rate": round(with_turn / n, 4) if n else None,
+        "nb_rate": round(with_nb / n, 4) if n else None,
         "speech_clusters": int(model.clusterer.n_clusters_),
         "wall_s": round(time.perf_counter() - started, 1),
     }

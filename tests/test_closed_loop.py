@@ -159,7 +159,12 @@ def test_the_ceiling_sensors_see_the_robot_body():
     world.robot = add_robot(world.sim, "robot-1")
     world.robot.set_pose(3.0, 1.0, 0.5)
     sent = []
-    world._put = lambda key, sample, pixels: sent.append((key, sample))
+
+    class Sent:
+        def put(self, key, sample, pixels=None):
+            sent.append((key, sample))
+
+    world.publishers = Sent()
     frame = world.sim.step()
     for keyed in FrameEncoder(SHOP, site=SHOP.site).encode(frame):
         world._publish(keyed)

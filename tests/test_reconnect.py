@@ -159,7 +159,7 @@ def test_services_started_before_the_router_link_when_it_comes(tmp_path):
     assert gap.reason == "not_linked_at_start" and gap.ended_by == "link_restored"
 
 
-def test_measure_router_restart_recovery_reports_seconds():
+def test_router_restart_recovery_reports_seconds():
     result = router_restart_recovery(site=SITE, down_s=0.2)
     print(f"router restart recovery: {result}")
     assert result.router_start_s > 0

@@ -12,7 +12,8 @@ import socket
 import threading
 import time
 import uuid
-from typing import ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import zenoh
 
@@ -49,13 +50,25 @@ class Service:
         self._health_pub: SamplePublisher | None = None
         self._last_counts: dict[str, int] = {}
         self._last_health = time.monotonic()
+        self.subscribers: list[Any] = []
+        """Declared in :meth:`setup`; undeclared by :meth:`stop` before :meth:`teardown`."""
+        self._workers: list[threading.Thread] = []
+
+    def start_worker(self, target: Callable[[], None], name: str = "work") -> threading.Thread:
+        """A daemon thread running ``target`` (which returns once :attr:`stopping`); joined
+        by :meth:`stop`, after the subscribers that feed it are gone."""
+        thread = threading.Thread(target=target, name=f"{self.instance}-{name}", daemon=True)
+        self._workers.append(thread)
+        thread.start()
+        return thread
 
     # -- hooks -----------------------------------------------------------------------------
     def setup(self) -> None:
         """Declare subscribers and publishers; called once by :meth:`start`."""
 
     def teardown(self) -> None:
-        """Release what :meth:`setup` made; called once by :meth:`stop`."""
+        """Release what :meth:`setup` made beyond :attr:`subscribers` and the workers (those
+        :meth:`stop` releases first); called once by :meth:`stop`."""
 
     def status(self) -> tuple[str, str]:
         """(``ok`` | ``degraded`` | ``error``, message) for the health sample."""
@@ -86,6 +99,11 @@ class Service:
         self._stop.set()
         if self._health_thread is not None:
             self._health_thread.join(timeout=5)
+        for sub in self.subscribers:
+            sub.undeclare()
+        self.subscribers.clear()
+        for thread in self._workers:
+            thread.join(timeout=5)
         self.teardown()
         self.publish_health()
         if self._token is not None:

@@ -4,7 +4,7 @@ Services run as Zenoh clients of one router (``render.client_config``). Zenoh 1.
 retrying a lost router (``connect/timeout_ms`` -1, ``exit_on_failure`` false, retry period
 250 ms doubling to 1 s) and re-declares subscribers, publishers and liveliness tokens on
 the new link by itself, so no service code reacts to a restart; what remains to know is how
-long the bus is deaf. :func:`measure_router_restart_recovery` answers that with a real
+long the bus is deaf. :func:`router_restart_recovery` answers that with a real
 router process and two real client sessions. A client opened before any router exists
 blocks in ``zenoh.open`` until one is there (timeout -1); a peer opens at once and links
 when the router appears.
@@ -231,16 +231,3 @@ def router_restart_recovery(
             finally:
                 probe.close()
     return RestartRecovery(arrived - started, token - started, router.running_at - started)
-
-
-def measure_router_restart_recovery(
-    endpoint: str | None = None,
-    *,
-    site: str = "faults",
-    down_s: float = 0.5,
-    timeout_s: float = 10.0,
-) -> float:
-    """Seconds from restarting a killed router to the first sample delivered through it."""
-    return router_restart_recovery(
-        endpoint, site=site, down_s=down_s, timeout_s=timeout_s
-    ).sample_s

@@ -160,9 +160,8 @@ class _Utterances:
     def utterance(self, speech: str, place: str | None = None) -> str:
         if speech == NONE:
             return NONE
-        placed = getattr(self, "placed_", {})
-        if place is not None and (speech, place) in placed:
-            return placed[speech, place]
+        if place is not None and (speech, place) in self.placed_:
+            return self.placed_[speech, place]
         return self.utterances_.get(speech, NONE)
 
 
@@ -618,12 +617,11 @@ class ShopkeeperPredictor:
        outvotes the question just asked ("how much zoom does it have" after an
        introduction gets the price, the usual first question); "how much" is also shared
        by the price questions, where only a weighing of the terms together tells "zoom" is
-       decisive. Measured (``python bench/answers.py``, right product and attribute in
-       answers to held-out questions of the two-attribute simulated shop): NB 0.835, NB
-       with halved history weights 0.934, linear 1.0. Real data, grouped 5-fold, own
-       clusters: speech similarity 0.268 (NB, halved) -> 0.295, repeated offers 0.2 % ->
-       0.8 % (the humans: 1.5 %); with the dataset's reference clusters 0.266 -> 0.284,
-       repeated offers 2.1 % -> 1.4 % (the paper's model: 2.2 %).
+       decisive. Measured: right product and attribute in answers to held-out questions of
+       the two-attribute simulated shop (``python bench/answers.py``), linear 1.0 vs NB
+       0.934 (``nb_rate``); real data, grouped 5-fold (``netrobot evaluate CSV --predictor
+       improved --predictor faithful``), speech similarity 0.295 vs the paper's model
+       0.236, repeated offers 0.8 % vs 1.35 % (the humans: 1.5 %).
 
     ``predict_proba`` is P(spatial | x) * P(action | x, spatial) (sums to 1 per row);
     ``predict`` takes the most probable spatial target, then the most probable action with
@@ -683,6 +681,7 @@ class ShopkeeperPredictor:
         self.classes_ = self.model_.classes_
         spatial = [spatial_of(a) for a in labels]
         self.spatial_model_: LinearHead | WeightedNaiveBayes | None = None
+        self.speech_model_: LinearHead | None = None
         if all(s is not None for s in spatial):
             if self.spatial_head == "linear":
                 self.spatial_model_ = LinearHead(
@@ -702,7 +701,6 @@ class ShopkeeperPredictor:
 
     def _fit_speech_head(self, feats: Sequence[Features], labels: Sequence[Hashable],
                          trial_ids: Sequence[str]) -> None:
-        self.speech_model_: LinearHead | None = None
         if self.speech_head == "nb":
             return
         if self.speech_head != "linear":
@@ -715,7 +713,7 @@ class ShopkeeperPredictor:
 
     def _speech_scores(self, feats: Sequence[Features]) -> np.ndarray:
         """Log-scale scores of every joint class's speech element (rows x classes)."""
-        if getattr(self, "speech_model_", None) is None:
+        if self.speech_model_ is None:
             return self.model_.joint_log_likelihood(feats)
         head = self.speech_model_
         return (head.decision_function(feats) / head.temperature_)[:, self.class_speech_]
@@ -795,7 +793,7 @@ class ShopkeeperPredictor:
             "speech_C": self.speech_C,
             "action_model": self.model_.to_config(),
             "spatial_model": spatial,
-            "speech_model": (None if getattr(self, "speech_model_", None) is None
+            "speech_model": (None if self.speech_model_ is None
                              else self.speech_model_.to_config()),
         }
 
@@ -804,7 +802,7 @@ class ShopkeeperPredictor:
         if self.spatial_model_ is not None:
             out.update(_prefixed("spatial.", self.spatial_model_.to_arrays()))
             out["class_spatial"] = self.class_spatial_.astype(np.int64)
-        if getattr(self, "speech_model_", None) is not None:
+        if self.speech_model_ is not None:
             out.update(_prefixed("speech.", self.speech_model_.to_arrays()))
             out["class_speech"] = self.class_speech_.astype(np.int64)
         return out

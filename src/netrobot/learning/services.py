@@ -161,8 +161,6 @@ class _BusService(Service):
         self.model_version = model_version_of(model)
         self._inbox: queue.Queue[tuple[Callable[[str, Any], None], str, Any]] = queue.Queue(
             INBOX_SIZE)
-        self._subscribers: list[zenoh.Subscriber] = []
-        self._worker: threading.Thread | None = None
         self._announcements = itertools.count()
         self._applied = -1
         self._swap_lock = threading.Lock()
@@ -183,7 +181,7 @@ class _BusService(Service):
                     self._pending -= 1
                 self.counters.incr("dropped")
 
-        self._subscribers.append(
+        self.subscribers.append(
             subscribe_samples(self.session, key_expr, enqueue, counters=self.counters))
 
     def _publisher(self, domain: str, kind: str, entity: str | int) -> SamplePublisher:
@@ -195,11 +193,9 @@ class _BusService(Service):
         return pub
 
     def setup(self) -> None:
-        self._worker = threading.Thread(target=self._loop, name=f"{self.instance}-work",
-                                        daemon=True)
-        self._worker.start()
+        self.start_worker(self._loop)
         if self.uses_model:
-            self._subscribers.append(subscribe_samples(
+            self.subscribers.append(subscribe_samples(
                 self.session, keys.kind_expr("learning", "model", site=self.site),
                 self._on_announcement, counters=self.counters))
         self.subscribe()
@@ -219,10 +215,6 @@ class _BusService(Service):
             self.roles.see_association(sample)
 
     def teardown(self) -> None:
-        for sub in self._subscribers:
-            sub.undeclare()
-        if self._worker is not None:
-            self._worker.join(timeout=5)
         for loader in self._loaders:
             loader.join(timeout=5)
         for pub in self._publishers.values():

@@ -93,8 +93,8 @@ class UtteranceClusterer:
     about different products (every price answers "how much is this"), and splits one answer
     by the question's paraphrase; the robot then answers with another product's price. Right
     product and attribute in answers to held-out questions (``python bench/answers.py``):
-    0.934 with words alone vs 0.868 with the turn; on the real data (grouped 5-fold, the
-    improved predictor) speech similarity 0.268 vs 0.258.
+    1.0 with words alone vs 0.945 with the turn (``turn_context_rate``), at the price of the
+    AMI (``python bench/learning.py``: 0.659 vs 0.711).
     """
 
     def __init__(

@@ -58,28 +58,18 @@ class _Worker(Service):
     def __init__(self, session: zenoh.Session, **kwargs: object) -> None:
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self._mailbox: Mailbox[RawSample] = Mailbox()
-        self._thread: threading.Thread | None = None
-        self._subscribers: list[zenoh.Subscriber] = []
 
     def _listen(self, key_expr: str, callback: Callable[[zenoh.Sample], None] | None = None
                 ) -> None:
-        self._subscribers.append(self.session.declare_subscriber(key_expr,
-                                                                 callback or self._enqueue))
+        self.subscribers.append(self.session.declare_subscriber(key_expr,
+                                                                callback or self._enqueue))
 
     def _enqueue(self, sample: zenoh.Sample) -> None:
         if self._mailbox.put(to_raw(sample)):
             self.counters.incr("dropped")
 
     def setup(self) -> None:
-        self._thread = threading.Thread(target=self._loop, name=f"{self.instance}-work",
-                                        daemon=True)
-        self._thread.start()
-
-    def teardown(self) -> None:
-        for sub in self._subscribers:
-            sub.undeclare()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        self.start_worker(self._loop)
 
     def _loop(self) -> None:
         while not self.stopping:
@@ -169,21 +159,16 @@ class TrackerService(Service):
         self._publishers: dict[int, SamplePublisher] = {}
         self._poses: dict[str, tuple[float, float]] = {}
         self._last_sent: dict[int, tuple[int, str]] = {}  # id -> (stamp_ns, state) last sent
-        self._subscribers: list[zenoh.Subscriber] = []
         self._decoder = msgspec.json.Decoder(PersonDetections)
 
     def setup(self) -> None:
         site = self.site
-        self._subscribers = [
+        self.subscribers += [
             self.session.declare_subscriber(keys.kind_expr("perception", "detections", site=site),
                                             self._on_detections),
             self.session.declare_subscriber(keys.kind_expr("robot", "state", site=site),
                                             self._on_robot),
         ]
-
-    def teardown(self) -> None:
-        for sub in self._subscribers:
-            sub.undeclare()
 
     def _on_robot(self, sample: zenoh.Sample) -> None:
         raw = to_raw(sample)

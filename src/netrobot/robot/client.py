@@ -179,15 +179,13 @@ class RobotClient(Service):
         self._action: RobotAction | None = None
         self._tracks: dict[int, tuple[float, PersonTrack]] = {}
         self._answers: dict[str, int] = {}  # customer action id -> customer track id
-        self._subscribers: list[zenoh.Subscriber] = []
-        self._thread: threading.Thread | None = None
         self._state_pub = SamplePublisher(
             session, keys.key("robot", "state", self.robot_id, site=self.site),
             RobotState.schema_name, source=self.instance)
 
     def setup(self) -> None:
         site = self.site
-        self._subscribers = [
+        self.subscribers += [
             subscribe_samples(self.session, keys.key("behaviour", "action", self.robot_id,
                                                      site=site),
                               self._on_action, counters=self.counters),
@@ -197,15 +195,7 @@ class RobotClient(Service):
                               keys.kind_expr("behaviour", "customer_action", site=site),
                               self._on_customer_action, counters=self.counters),
         ]
-        self._thread = threading.Thread(target=self._loop, name=f"{self.instance}-control",
-                                        daemon=True)
-        self._thread.start()
-
-    def teardown(self) -> None:
-        for sub in self._subscribers:
-            sub.undeclare()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        self.start_worker(self._loop, "control")
 
     # -- inputs (Zenoh threads: store and return) -------------------------------------------
     def _on_action(self, key: str, action: object) -> None:

@@ -9,15 +9,50 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 import zenoh
 
-from netrobot.bus.pubsub import SamplePublisher
-from netrobot.messages import DepthFrame
+from netrobot.bus.pubsub import Counters, SamplePublisher
+from netrobot.messages import DepthFrame, Sample
+from netrobot.recording.player import Pacer
 from netrobot.service import Service
 from netrobot.sim.behaviour import shop_day
 from netrobot.sim.samples import FrameEncoder, Keyed
 from netrobot.sim.scenario import Scenario
 from netrobot.sim.world import Simulation
+
+
+class KeyedPublishers:
+    """One publisher per key, declared on first use: a simulated shop's keys (one per person
+    track, sensor, phone) are known only as its frames come."""
+
+    def __init__(self, session: zenoh.Session, counters: Counters) -> None:
+        self.session = session
+        self.counters = counters
+        self._publishers: dict[str, SamplePublisher] = {}
+
+    def put(self, key: str, sample: Sample, pixels: np.ndarray | None = None) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publishers[key] = SamplePublisher(
+                self.session, key, sample.schema_name, source=sample.source)
+        if pixels is not None:
+            assert isinstance(sample, DepthFrame)
+            pub.put_depth(sample, pixels)
+        else:
+            pub.put(sample)
+        self.counters.incr("published")
+
+    def close(self) -> None:
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._publishers.clear()
+
+
+def pace(service: Service, pacer: Pacer, t_s: float) -> bool:
+    """Wait until simulated time ``t_s`` is due on the wall clock; True if stopping."""
+    delay = pacer.delay(int(t_s * 1e9), time.monotonic())
+    return delay > 0 and service.wait(delay)
 
 
 class LiveSimulator(Service):
@@ -43,43 +78,24 @@ class LiveSimulator(Service):
         self.encoder = FrameEncoder(
             scenario, site=scenario.site, depth=depth, seed=seed, epoch_ns=time.time_ns()
         )
-        self._publishers: dict[str, SamplePublisher] = {}
-        self._thread: threading.Thread | None = None
+        self.publishers = KeyedPublishers(session, self.counters)
         self.finished = threading.Event()
 
     def setup(self) -> None:
-        self._thread = threading.Thread(target=self._run, name=f"{self.instance}-sim", daemon=True)
-        self._thread.start()
+        self.start_worker(self._run, "sim")
 
     def teardown(self) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-        for pub in self._publishers.values():
-            pub.undeclare()
+        self.publishers.close()
 
     def _publish(self, keyed: Keyed) -> None:
-        pub = self._publishers.get(keyed.key)
-        if pub is None:
-            pub = self._publishers[keyed.key] = SamplePublisher(
-                self.session, keyed.key, keyed.sample.schema_name, source=keyed.sample.source
-            )
-        if keyed.pixels is not None:
-            assert isinstance(keyed.sample, DepthFrame)
-            pub.put_depth(keyed.sample, keyed.pixels)
-        else:
-            pub.put(keyed.sample)
-        self.counters.incr("published")
+        self.publishers.put(keyed.key, keyed.sample, keyed.pixels)
 
     def _run(self) -> None:
-        start = time.monotonic()
+        pacer = Pacer(self.speed)
         try:
             for frame in self.sim.frames():
-                if self.stopping:
+                if self.stopping or pace(self, pacer, frame.t_s):
                     return
-                if self.speed > 0:
-                    delay = start + frame.t_s / self.speed - time.monotonic()
-                    if delay > 0 and self.wait(delay):
-                        return
                 for keyed in self.encoder.encode(frame):
                     self._publish(keyed)
                 self.counters.incr("frames")

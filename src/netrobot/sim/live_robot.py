@@ -34,16 +34,17 @@ import numpy as np
 import zenoh
 
 from netrobot import keys
-from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.bus.pubsub import subscribe_samples
 from netrobot.messages import (
     CustomerAction,
-    DepthFrame,
     PersonTrack,
     RobotAction,
     RobotState,
 )
+from netrobot.recording.player import Pacer
 from netrobot.robot.client import RobotClient, RobotController
 from netrobot.service import Service
+from netrobot.sim.live import KeyedPublishers, pace
 from netrobot.sim.robot_customer import (
     CustomerPlan,
     Exchange,
@@ -89,27 +90,18 @@ class RobotWorld(Service):
                                     epoch_ns=time.time_ns())
         self._lock = threading.Lock()
         self._state: RobotState | None = None
-        self._publishers: dict[str, SamplePublisher] = {}
-        self._sub: zenoh.Subscriber | None = None
-        self._thread: threading.Thread | None = None
+        self.publishers = KeyedPublishers(session, self.counters)
         self.finished = threading.Event()
         self.error: BaseException | None = None
 
     def setup(self) -> None:
-        self._sub = subscribe_samples(
+        self.subscribers.append(subscribe_samples(
             self.session, keys.key("robot", "state", self.robot_id, site=self.site),
-            self._on_state, counters=self.counters)
-        self._thread = threading.Thread(target=self._run, name=f"{self.instance}-world",
-                                        daemon=True)
-        self._thread.start()
+            self._on_state, counters=self.counters))
+        self.start_worker(self._run, "world")
 
     def teardown(self) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-        if self._sub is not None:
-            self._sub.undeclare()
-        for pub in self._publishers.values():
-            pub.undeclare()
+        self.publishers.close()
 
     def _on_state(self, key: str, state: object) -> None:
         if isinstance(state, RobotState) and state.robot_id == self.robot_id:
@@ -122,21 +114,10 @@ class RobotWorld(Service):
             if sample.track_id == self.robot.id:
                 sample = msgspec.structs.replace(sample, role="robot", agent_id=self.robot_id)
             if self.perception_tracks:  # a perfect tracker: what the robot client follows
-                self._put(keys.key("perception", "track", sample.track_id, site=self.site),
-                          msgspec.structs.replace(sample, source="sim-tracker"), None)
-        self._put(keyed.key, sample, keyed.pixels)
-
-    def _put(self, key: str, sample, pixels: np.ndarray | None) -> None:
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self._publishers[key] = SamplePublisher(
-                self.session, key, sample.schema_name, source=sample.source)
-        if pixels is not None:
-            assert isinstance(sample, DepthFrame)
-            pub.put_depth(sample, pixels)
-        else:
-            pub.put(sample)
-        self.counters.incr("published")
+                self.publishers.put(keys.key("perception", "track", sample.track_id,
+                                             site=self.site),
+                                    msgspec.structs.replace(sample, source="sim-tracker"))
+        self.publishers.put(keyed.key, sample, keyed.pixels)
 
     def _apply_state(self) -> None:
         with self._lock:
@@ -153,16 +134,13 @@ class RobotWorld(Service):
         try:
             if self.wait(self.start_delay_s):
                 return
-            start = time.monotonic()
-            t0 = self.sim.t
+            pacer = Pacer(self.speed)
             while not self.sim.idle and self.sim.t < self.max_s and not self.stopping:
                 self._apply_state()
                 frame = self.sim.step()
                 self.frames.append(frame)
-                if self.speed > 0:
-                    delay = start + (frame.t_s - t0) / self.speed - time.monotonic()
-                    if delay > 0 and self.wait(delay):
-                        return
+                if pace(self, pacer, frame.t_s):
+                    return
                 for keyed in self.encoder.encode(frame):
                     self._publish(keyed)
                 self.counters.incr("frames")
