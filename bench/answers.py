@@ -95,19 +95,19 @@ def main(argv: list[str] | None = None) -> None:
                                    seed=args.seed, progress=True).paths
         [test] = simulate_to_mcap(shop, Path(tmp) / "test.mcap", interactions=args.test,
                                   seed=args.seed + 1000, progress=True).paths
-        data = read_inputs([str(train)], shop, progress=False)
-        held_out = read_inputs([str(test)], shop, progress=False).rows
+        data = read_inputs([str(train)], shop.site, progress=False)
+        held_out = read_inputs([str(test)], shop.site, progress=False).rows
     print("training ...", file=sys.stderr)
-    model = ShopkeeperModel(kind="improved", scenario=shop.name, stops=data.stops
+    model = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops
                             ).fit(data.rows)
     right, n = _score(shop, model, held_out, lambda q: q.utterance)
     unplaced, _ = _score(shop, model, held_out, lambda q: model.utterance(q.speech_cluster))
     print("training with the customer turn in the clusters ...", file=sys.stderr)
-    turn = ShopkeeperModel(kind="improved", scenario=shop.name, stops=data.stops,
+    turn = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops,
                            clusterer_params={"context_weight": 1.0}).fit(data.rows)
     with_turn, _ = _score(shop, turn, held_out, lambda q: q.utterance)
     print("training with the naive Bayes speech element ...", file=sys.stderr)
-    nb = ShopkeeperModel(kind="improved", scenario=shop.name, stops=data.stops,
+    nb = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops,
                          predictor_params={"speech_head": "nb"}).fit(data.rows)
     with_nb, _ = _score(shop, nb, held_out, lambda q: q.utterance)
     result = {

@@ -62,6 +62,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 SITE = "bench-latency"
 ROBOT = "robot-1"
 PING_KEY = f"netrobot/{SITE}/bench/raw/ping"
@@ -288,6 +290,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from netrobot.bus.pubsub import subscribe_samples
     from netrobot.bus.session import SessionSettings, open_session
     from netrobot.messages import CustomerAction, RobotAction, ServiceHealth
+    from netrobot.shop.site import load_site, write_site
 
     wall0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="netrobot-latency-"))
@@ -297,9 +300,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         customer_xy, shopkeeper_xy = shop_positions(model_dir)
         hub = loopback_endpoint()
         settings = SessionSettings(listen=(hub,), site=SITE)
+        site_file = write_site(msgspec.structs.replace(load_site("camera-shop"), name=SITE),
+                               tmp / "site.yaml")
 
         def net(extra: list[str]) -> list[str]:
-            return [*extra, "-e", hub, "-l", f"tcp/127.0.0.1:{free_port()}", "--site", SITE]
+            return [*extra, "-e", hub, "-l", f"tcp/127.0.0.1:{free_port()}",
+                    "--site", str(site_file)]
 
         nr = _netrobot()
         with open_session(settings) as session:

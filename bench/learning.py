@@ -43,19 +43,19 @@ from typing import Any
 import numpy as np
 
 from netrobot import codec
-from netrobot.learning.episodes import read_episode, rows_from_episode
-from netrobot.learning.evaluation import cross_validate, sklearn_models
-from netrobot.learning.formations import KIND_OF_TRUTH, FormationClassifier, Pose
-from netrobot.learning.predictor import (
-    ClustererLabeler,
+from netrobot.learning.baselines import (
     FaithfulPredictor,
     MajorityPredictor,
     NearestNeighbourRetrieval,
-    ShopkeeperPredictor,
 )
+from netrobot.learning.episodes import read_episode, rows_from_episode
+from netrobot.learning.evaluation import cross_validate, sklearn_models
+from netrobot.learning.formations import KIND_OF_TRUTH, FormationClassifier, Pose
+from netrobot.learning.labelers import ClustererLabeler
+from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import ActionPair, read_interactions_csv
 from netrobot.learning.segmentation import segment
-from netrobot.learning.stops import StopLocations, scenario_objects, scenario_products
+from netrobot.learning.stops import StopLocations
 from netrobot.learning.utterances import UtteranceClusterer
 from netrobot.recording.reader import read_messages
 from netrobot.sim.batch import simulate_to_mcap
@@ -106,7 +106,7 @@ def stop_ari(truth: dict[str, Any], scenario) -> dict[str, Any]:
             if prior:
                 stops[role].append((seg.x, seg.y))
                 true_place[role].append(prior[-1])
-    model = StopLocations(scenario_objects(scenario)).fit(stops)
+    model = StopLocations(scenario.site.place_positions()).fit(stops)
     by_role = {r: adjusted_rand_score(true_place[r], model.predict(r, stops[r])) for r in stops}
     pooled_true = [f"{r}:{p}" for r in stops for p in true_place[r]]
     pooled = [f"{r}:{c}" for r in stops for c in model.predict(r, stops[r])]
@@ -120,7 +120,7 @@ def formation_accuracy(truth: dict[str, Any], scenario) -> float:
     for samples in truth["tracks"].values():
         for ns, x, y, role, facing in samples:
             poses[ns][role] = Pose(x, y, facing)
-    classifier = FormationClassifier(scenario_products(scenario))
+    classifier = FormationClassifier(scenario.site.product_positions())
     ok = n = 0
     for ns in sorted(truth["formations"]):
         kind, target = truth["formations"][ns]
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> None:
         result["formation_accuracy"] = formation_accuracy(truth, scenario)
         log("recording -> action pairs ...")
         episode = read_episode(paths, progress=True)
-        rows, _ = rows_from_episode(episode, scenario)
+        rows, _ = rows_from_episode(episode, scenario.site)
     result["sim_rows"] = len(rows)
     result["utterance_ami"] = utterance_ami(rows, truth["intents"])
     log("simulated data, grouped 5-fold ...")

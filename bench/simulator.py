@@ -51,14 +51,15 @@ def _clipped(rng: np.random.Generator, mean: float, sd: float, low: float, high:
 def random_scene(scenario: Scenario, renderer: DepthRenderer, rng: np.random.Generator
                  ) -> list[PersonPose]:
     """2-6 bodies whose heads the renderer's sensor sees, on free floor inside the room."""
-    b, room, cam = scenario.behaviour, scenario.room, renderer.camera
+    b, room, cam = scenario.behaviour, scenario.site.room, renderer.camera
     people: list[PersonPose] = []
     want = int(rng.integers(2, 7))
     while len(people) < want:
         x, y = rng.uniform(0.3, room.width - 0.3), rng.uniform(0.3, room.depth - 0.3)
         height = _clipped(rng, b.body_height.mean, b.body_height.sd, b.body_height.low,
                           b.body_height.high)
-        if not cam.sees(x, y, height) or any(o.contains(x, y, 0.3) for o in scenario.obstacles):
+        blocked = any(o.contains(x, y, 0.3) for o in scenario.site.obstacles)
+        if not cam.sees(x, y, height) or blocked:
             continue
         robot = not people and rng.random() < 0.2
         people.append(PersonPose(
@@ -75,8 +76,8 @@ def measure_render(seconds: float, scenario_name: str = "camera-shop", seed: int
     rng = np.random.default_rng(seed)
     noise = DepthNoise(frame_drop=0.0)
     t0 = time.perf_counter()
-    renderers = [DepthRenderer(scenario, s, seed=seed + i, noise=noise)
-                 for i, s in enumerate(scenario.sensors)]
+    renderers = [DepthRenderer(scenario.site, s, seed=seed + i, noise=noise)
+                 for i, s in enumerate(scenario.site.sensors)]
     construct_ms = (time.perf_counter() - t0) * 1000 / len(renderers)
     scenes = [[random_scene(scenario, r, rng) for _ in range(SCENES_PER_SENSOR)]
               for r in renderers]

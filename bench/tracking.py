@@ -38,8 +38,8 @@ from netrobot.perception.detector import PersonDetector
 from netrobot.perception.metrics import clear_mot
 from netrobot.perception.services import DetectorService, TrackerService
 from netrobot.perception.tracker import Tracker
+from netrobot.shop.camera import CameraModel
 from netrobot.sim.behaviour import browser, shop_day
-from netrobot.sim.camera import CameraModel
 from netrobot.sim.depth import DepthRenderer, PersonPose
 from netrobot.sim.scenario import Scenario, load_scenario
 from netrobot.sim.world import Simulation
@@ -54,7 +54,8 @@ def log(msg: str) -> None:
 
 def make_pipeline(scenario: Scenario, seed: int
                   ) -> tuple[list[DepthRenderer], list[PersonDetector]]:
-    renderers = [DepthRenderer(scenario, s, seed=seed + i) for i, s in enumerate(scenario.sensors)]
+    renderers = [DepthRenderer(scenario.site, s, seed=seed + i)
+                 for i, s in enumerate(scenario.site.sensors)]
     detectors = []
     for r in renderers:
         det = PersonDetector(camera=CameraModel.from_sensor(r.sensor), sensor_id=r.sensor.id)
@@ -155,11 +156,11 @@ def close_pairs(scenario: Scenario, seed: int) -> tuple[int, int]:
 
 def bus_latency(scenario: Scenario, seed: int, frames, sensor_index: int = 0) -> dict[str, float]:
     """Frame on the bus -> track on the bus, beside frame on the bus -> frame received."""
-    renderer = DepthRenderer(scenario, scenario.sensors[sensor_index], seed=seed)
+    renderer = DepthRenderer(scenario.site, scenario.site.sensors[sensor_index], seed=seed)
     sensor = renderer.sensor
     detector = PersonDetector(camera=CameraModel.from_sensor(sensor), sensor_id=sensor.id)
     learn_empty_shop(detector, renderer)
-    site = scenario.site
+    site = scenario.site.name
     track_lat, raw_lat = [], []
     with local_peers(3, site=site) as (camera_peer, service_peer, viewer_peer):
         subscribe_samples(viewer_peer, keys.kind_expr("perception", "track", site=site),

@@ -2,7 +2,7 @@
 # recorder, learning services, phone page) and the robot. `netrobot deploy render
 # deploy/shop.yaml -o out/` writes each host's systemd units and Zenoh config;
 # `netrobot up deploy/shop.yaml --host compute` runs that host's services supervised.
-site: shop1
+site: camera-shop    # the site: a shipped site's name or a site file beside this one
 router: compute
 security:
   tls: true
@@ -27,7 +27,7 @@ hosts:
       - {name: router, command: router}
       # only what its acl lets sensors-1 read: a netrobot/** subscriber would be refused
       - {name: buffer, command: record,
-         args: ["-o", "recordings/sensors-1", "netrobot/shop1/perception/**"]}
+         args: ["-o", "recordings/sensors-1", "netrobot/camera-shop/perception/**"]}
       - {name: kinect-1, command: kinect, args: ["--sensor", "kinect-1"]}
       - {name: detect-1, command: detect, args: ["--sensor", "kinect-1"]}
   robot:
@@ -35,8 +35,8 @@ hosts:
     services:
       - {name: router, command: router}
       - {name: buffer, command: record,
-         args: ["-o", "recordings/robot", "netrobot/shop1/robot/**"]}
-      - {name: robot, command: robot, args: ["--id", "robot-1", "--scenario", "camera-shop"]}
+         args: ["-o", "recordings/robot", "netrobot/camera-shop/robot/**"]}
+      - {name: robot, command: robot, args: ["--id", "robot-1"]}
 acl:
   sensors-1:
     put: ["perception/**"]

@@ -46,8 +46,19 @@ def test_help_explains_every_command(command):
     offline = ("info", "cat", "recover", "demo", "export-atc", "train", "evaluate", "predict",
                "up", "deploy", "merge")
     if command not in offline:  # these read and write files: no session
-        for flag in ("--connect", "--listen", "--mode", "--site", "--config"):
+        for flag in ("--connect", "--listen", "--mode", "--config"):
             assert flag in result.output, (command, flag)
+        assert "--site" in result.output, command
+
+
+SIMULATION_ONLY = ("simulate", "demo")
+"""The only commands that read scenarios: production commands read sites."""
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_only_simulation_commands_take_a_scenario(command):
+    result = CliRunner().invoke(cli, [command, "--help"])
+    assert ("--scenario" in result.output) == (command in SIMULATION_ONLY), command
 
 
 def _write_recording(path, n=30):

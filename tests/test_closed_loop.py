@@ -12,9 +12,9 @@ import math
 
 import pytest
 
+from netrobot.demo.closed_loop import closed_loop
 from netrobot.learning.model import ShopkeeperModel, read_inputs
 from netrobot.sim.batch import simulate_to_mcap
-from netrobot.sim.live_robot import closed_loop
 from netrobot.sim.robot_customer import CustomerPlan, Visit
 from netrobot.sim.scenario import load_scenario
 
@@ -30,12 +30,12 @@ def model(tmp_path_factory):
     path = tmp_path_factory.mktemp("closed-loop") / "train.mcap"
     [recording] = simulate_to_mcap(SHOP, path, interactions=50, seed=11,
                                    progress=False).paths
-    data = read_inputs([str(recording)], SHOP, progress=False)
-    return ShopkeeperModel(kind="improved", scenario=SHOP.name, stops=data.stops).fit(data.rows)
+    data = read_inputs([str(recording)], SHOP.site, progress=False)
+    return ShopkeeperModel(kind="improved", site=SHOP.site.name, stops=data.stops).fit(data.rows)
 
 
 def _run(zenoh_peers, model, plans, seed=0):
-    with closed_loop(zenoh_peers(3, site=SHOP.site), SHOP, model, plans, speed=SPEED,
+    with closed_loop(zenoh_peers(3, site=SHOP.site.name), SHOP, model, plans, speed=SPEED,
                      seed=seed) as loop:
         assert loop.world.wait_finished(240), "the customers did not finish"
     return loop
@@ -51,7 +51,7 @@ def questions_loop(model, tmp_path_factory):
 
     plans = [CustomerPlan((Visit(product, (intent,)),), farewell=False)
              for product, intent in ASKED]
-    with local_peers(3, site=SHOP.site) as sessions, closed_loop(
+    with local_peers(3, site=SHOP.site.name) as sessions, closed_loop(
             sessions, SHOP, model, plans, speed=SPEED) as loop:
         assert loop.world.wait_finished(240), "the customers did not finish"
     return loop
@@ -88,7 +88,7 @@ def test_robot_replies_to_a_question_beside_the_product_the_customer_stands_at(q
 
 
 def _distance_to_display(frame, body_id, product):
-    display = next(d for d in SHOP.displays if d.product == product)
+    display = next(d for d in SHOP.site.displays if d.product == product)
     robot = next(p for p in frame.people if p.id == body_id)
     return math.dist((robot.x, robot.y), (display.viewpoint.x, display.viewpoint.y))
 
@@ -136,9 +136,10 @@ def test_robot_does_not_repeat_an_offer_the_customer_declined(zenoh_peers, model
 def test_the_ceiling_sensors_see_the_robot_body():
     """The robot's body is in the simulated depth frames and the truth tracks, where its
     state puts it, with its role and agent id on the track."""
+    from netrobot.bus.pubsub import Counters
     from netrobot.messages import PersonTrack
-    from netrobot.sim.live_robot import RobotWorld
     from netrobot.sim.robot_customer import add_robot
+    from netrobot.sim.robot_world import RobotWorld
     from netrobot.sim.samples import FrameEncoder
     from netrobot.sim.world import Simulation
 
@@ -147,14 +148,15 @@ def test_the_ceiling_sensors_see_the_robot_body():
         if robot:
             add_robot(sim).set_pose(2.25, 2.25, 0.0)
         frame = sim.step()
-        [kinect6] = [k.pixels for k in FrameEncoder(SHOP, site=SHOP.site, depth=True)
+        [kinect6] = [k.pixels for k in FrameEncoder(SHOP, site=SHOP.site.name, depth=True)
                      .encode(frame) if k.pixels is not None and k.sample.frame_id == "kinect-6"]
         return int(((kinect6 > 0) & (kinect6 < 2500)).sum())
 
     assert near_pixels(True) > near_pixels(False) + 500
 
     world = RobotWorld.__new__(RobotWorld)  # its publishing, without a session
-    world.site, world.robot_id, world.perception_tracks = SHOP.site, "robot-1", True
+    world.site, world.robot_id, world.perception_tracks = SHOP.site.name, "robot-1", True
+    world.counters = Counters()
     world.sim = Simulation(SHOP, dt=0.1)
     world.robot = add_robot(world.sim, "robot-1")
     world.robot.set_pose(3.0, 1.0, 0.5)
@@ -166,7 +168,7 @@ def test_the_ceiling_sensors_see_the_robot_body():
 
     world.publishers = Sent()
     frame = world.sim.step()
-    for keyed in FrameEncoder(SHOP, site=SHOP.site).encode(frame):
+    for keyed in FrameEncoder(SHOP, site=SHOP.site.name).encode(frame):
         world._publish(keyed)
     tracks = [(k, s) for k, s in sent if isinstance(s, PersonTrack)]
     assert {k.split("/")[2] for k, _ in tracks} == {"truth", "perception"}

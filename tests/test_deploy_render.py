@@ -62,7 +62,7 @@ def test_units_run_the_service_commands_with_backoff(shop, files):
             mode = "router" if service.command == "router" else "client"
             assert argv == ["/usr/bin/env", "netrobot", service.command,
                             "--config", f"/etc/netrobot/{host}/{config}", "--mode", mode,
-                            "--site", "shop1", *service.args]
+                            "--site", "camera-shop", *service.args]
             assert unit_value(text, "Restart") == ["always"]
             assert unit_value(text, "RestartSec") == ["1s"]
             assert unit_value(text, "RestartSteps") == ["5"]
@@ -99,7 +99,7 @@ def test_every_service_command_line_is_accepted_by_the_cli(shop, files, tmp_path
             assert name in cli.commands, f"{host}/{service.name}: no command {name!r}"
             command = cli.commands[name]
             with command.make_context(name, list(args)) as ctx:
-                assert ctx.params["site"] == "shop1"
+                assert ctx.params["site"] == "camera-shop"
                 assert ctx.params["config_file"] == Path(f"/etc/netrobot/{host}") / (
                     "router.json5" if name == "router" else "client.json5")
 
@@ -159,13 +159,13 @@ def test_router_config_listens_with_tls_users_and_acl(files):
     acl = conf["access_control"]
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
-    assert rules["robot-put"]["key_exprs"] == ["netrobot/shop1/robot/state/robot-1"]
+    assert rules["robot-put"]["key_exprs"] == ["netrobot/camera-shop/robot/state/robot-1"]
     assert rules["robot-put"]["flows"] == ["ingress"]
     assert "put" in rules["robot-put"]["messages"]
     assert rules["robot-subscribe"]["key_exprs"] == [
-        "netrobot/shop1/behaviour/action/robot-1", "netrobot/shop1/behaviour/customer_action/**",
-        "netrobot/shop1/perception/**", "netrobot/shop1/robot/**"]
-    assert rules["system"]["key_exprs"] == ["netrobot/shop1/system/**"]
+        "netrobot/camera-shop/behaviour/action/robot-1", "netrobot/camera-shop/behaviour/customer_action/**",
+        "netrobot/camera-shop/perception/**", "netrobot/camera-shop/robot/**"]
+    assert rules["system"]["key_exprs"] == ["netrobot/camera-shop/system/**"]
     assert {"liveliness_token", "liveliness_query", "put", "declare_subscriber"} <= set(
         rules["system"]["messages"])
     policies = {p["id"]: p for p in acl["policies"]}

@@ -14,8 +14,8 @@ import pytest
 
 from netrobot.errors import SampleError
 from netrobot.perception.detector import PersonDetector
+from netrobot.shop.site import Box, Sensor, load_site
 from netrobot.sim.depth import ROBOT_HEIGHT_M, DepthNoise, DepthRenderer, PersonPose
-from netrobot.sim.scenario import Box, Sensor, load_scenario
 
 NOISE = DepthNoise(frame_drop=0.0)
 FRAME_NS = 33_333_333
@@ -23,7 +23,7 @@ CENTRE = (2.5, 2.2)
 
 
 def scene(yaw_deg=0.0, extra=()):
-    shop = load_scenario("camera-shop")
+    shop = load_site("camera-shop")
     room = msgspec.structs.replace(
         shop.room, width=6.0, depth=4.5, wall_height=3.0,
         counter=Box(name="counter", x=3.8, y=1.0, width=1.2, depth=0.6, height=1.0),

@@ -83,7 +83,7 @@ def day(tmp_path_factory):
 
 def test_rows_from_a_simulated_day(day, tmp_path):
     scenario, paths = day
-    rows = rows_from_recording(paths, scenario)
+    rows = rows_from_recording(paths, scenario.site)
     episode = read_episode(paths)
     interactions = {e.interaction_id.upper() for e in episode.events if e.interaction_id}
     assert {r.trial for r in rows} == interactions
@@ -118,14 +118,14 @@ def test_rows_from_a_simulated_day(day, tmp_path):
 
 def test_given_stop_model_is_used_and_trials_fall_back_to_gaps(day):
     scenario, paths = day
-    rows, model = rows_from_episode(read_episode(paths), scenario)
+    rows, model = rows_from_episode(read_episode(paths), scenario.site)
     reloaded = StopLocations.from_config(model.to_config())
-    assert rows_from_recording(paths, scenario, stops=reloaded) == rows
+    assert rows_from_recording(paths, scenario.site, stops=reloaded) == rows
     episode = read_episode(paths)
     n_interactions = len({e.interaction_id for e in episode.events if e.interaction_id})
     episode.events = []  # a real recording has no truth events
     assert len(trials_of(episode)) == n_interactions
-    gap_rows, _ = rows_from_episode(episode, scenario, stops=reloaded)
+    gap_rows, _ = rows_from_episode(episode, scenario.site, stops=reloaded)
     assert len({r.trial for r in gap_rows}) == n_interactions
     assert all(r.shopkeeper_style == NONE for r in gap_rows)
     assert abs(len(gap_rows) - len(rows)) <= 2

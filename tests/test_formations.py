@@ -18,7 +18,6 @@ from netrobot.learning.formations import (
     FormationConfig,
     Pose,
 )
-from netrobot.learning.stops import scenario_products
 from netrobot.messages import FormationState, PersonTrack
 from netrobot.recording.reader import read_messages
 from netrobot.sim.batch import simulate_to_mcap
@@ -77,7 +76,7 @@ def test_per_frame_accuracy_against_simulator_truth(tmp_path, seed):
         elif isinstance(s, FormationState):
             target = s.target.name.upper() if s.target and s.kind == "present_object" else "NONE"
             truth[s.stamp_ns] = Formation(KIND_OF_TRUTH[s.kind], target)
-    fc = FormationClassifier(scenario_products(scenario))
+    fc = FormationClassifier(scenario.site.product_positions())
     scored = correct = 0
     for ns in sorted(truth):
         frame = poses.get(ns, {})

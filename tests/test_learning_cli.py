@@ -69,7 +69,7 @@ def test_simulate_record_train_predict(tmp_path, recording):
     assert manifest["metrics"]["kind"] == "training_set"
     assert 0.0 <= manifest["metrics"]["spatial_accuracy"] <= 1.0
     config = json.loads((model_dir / "config.json").read_text())
-    assert config["stops"] is not None and config["model"]["scenario"] == "camera-shop"
+    assert config["stops"] is not None and config["model"]["site"] == "camera-shop"
 
     # the recording's rows as a dataset CSV, then predicted from it
     data = tmp_path / "sim.csv"

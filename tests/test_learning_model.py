@@ -132,7 +132,7 @@ def test_interleaved_trials_are_independent(fitted):
 
 @pytest.mark.parametrize("kind", ["improved", "faithful", "majority"])
 def test_save_load_identical_predictions(tmp_path, corpus, kind):
-    model = ShopkeeperModel(kind=kind, scenario="camera-shop").fit(corpus)
+    model = ShopkeeperModel(kind=kind, site="camera-shop").fit(corpus)
     stored = model.save(tmp_path / "m", name="shop", inputs=[],
                         metrics={"spatial_accuracy": 1.0})
     assert {p.name for p in (tmp_path / "m").iterdir()} == {
@@ -145,7 +145,7 @@ def test_save_load_identical_predictions(tmp_path, corpus, kind):
     assert any(k.startswith("clusterer.") for k in arrays.files)
     assert all(k.split(".", 1)[0] in ("clusterer", "predictor") for k in arrays.files)
     loaded = ShopkeeperModel.load(tmp_path / "m")
-    assert loaded.kind == kind and loaded.scenario == "camera-shop"
+    assert loaded.kind == kind and loaded.site == "camera-shop"
     rows = _trial(3) + _trial(4) + corpus[:8]
     assert loaded.predict_trial(rows) == model.predict_trial(rows)
     assert loaded.predict_trial(rows, online=True) == model.predict_trial(rows, online=True)

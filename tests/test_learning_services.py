@@ -42,14 +42,14 @@ from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.scenario import load_scenario
 
 SHOP = load_scenario("camera-shop")
-SITE = SHOP.site  # replayed keys keep the recording's site
+SITE = SHOP.site.name  # replayed keys keep the recording's site
 T0 = 1_800_000_000 * 10**9
 REPLAY_RATE = 25.0
 
 
 def _train(path, kind):
-    rows, stops = rows_from_episode(read_episode([path]), SHOP)
-    return ShopkeeperModel(kind=kind, scenario=SHOP.name, stops=stops).fit(rows)
+    rows, stops = rows_from_episode(read_episode([path]), SHOP.site)
+    return ShopkeeperModel(kind=kind, site=SHOP.site.name, stops=stops).fit(rows)
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,8 @@ def _expected_customer_actions(paths):
 def _all_services(session, model, site, **kwargs):
     return [
         SegmentationService(session, model, track_kind="truth", site=site, **kwargs),
-        FormationService(session, model, track_kind="truth", site=site, **kwargs),
+        FormationService(session, model, track_kind="truth", site=site,
+                         products=SHOP.site.product_positions(), **kwargs),
         UtteranceClusterService(session, model, site=site, **kwargs),
         BehaviourService(session, model, track_kind="truth", site=site, **kwargs),
     ]

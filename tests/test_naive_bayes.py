@@ -133,11 +133,11 @@ def test_base_features_of_a_row() -> None:
 def test_round_trip_without_pickle(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import json
 
-    from netrobot.learning.predictor import RobotAction
+    from netrobot.learning.labels import ResponseLabel
 
     for y, kw in [
         (TOY_Y, {}),
-        ([RobotAction(c, "PRESENT_X", "SONY", "SONY") for c in TOY_Y], {"igr": "term"}),
+        ([ResponseLabel(c, "PRESENT_X", "SONY", "SONY") for c in TOY_Y], {"igr": "term"}),
         ([("F", c, "L") for c in TOY_Y], {"weights": None, "event_model": "multinomial"}),
         ([0, 0, 1, 1, 2, 2], {"weights": {"g1": 0.5},
                               "event_model": {"g1": "bernoulli", "g2": "multinomial"}}),

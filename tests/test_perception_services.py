@@ -18,11 +18,11 @@ from netrobot.perception.services import DetectorService, TrackerService
 from netrobot.perception.tracker import Tracker
 from netrobot.recording.player import Player, PlayOptions
 from netrobot.recording.recorder import Recorder, RecorderConfig
-from netrobot.sim.camera import CameraModel
+from netrobot.shop.camera import CameraModel
+from netrobot.shop.site import load_site
 from netrobot.sim.depth import DepthNoise, DepthRenderer, PersonPose
-from netrobot.sim.scenario import load_scenario
 
-SHOP = load_scenario("camera-shop")
+SHOP = load_site("camera-shop")
 SENSOR = SHOP.sensors[5]
 SITE = "test"
 
@@ -119,7 +119,10 @@ def test_export_atc_of_a_simulated_recording(tmp_path):
     from netrobot.perception.atc import read_atc_csv
     from netrobot.sim.batch import simulate_to_mcap
 
-    result = simulate_to_mcap(SHOP, tmp_path / "s.mcap", interactions=1, seed=1, progress=False)
+    from netrobot.sim.scenario import load_scenario
+
+    result = simulate_to_mcap(load_scenario("camera-shop"), tmp_path / "s.mcap", interactions=1,
+                              seed=1, progress=False)
     out = tmp_path / "atc.csv"
     proc = subprocess.run([sys.executable, "-m", "netrobot", "export-atc", *map(str, result.paths),
                            "--truth", "-o", str(out)], capture_output=True, text=True, timeout=120)

@@ -10,6 +10,11 @@ import numpy as np
 import pytest
 from helpers import REAL_DATA
 
+from netrobot.learning.baselines import (
+    FaithfulPredictor,
+    MajorityPredictor,
+    NearestNeighbourRetrieval,
+)
 from netrobot.learning.evaluation import (
     SpeechSimilarity,
     cross_validate,
@@ -19,29 +24,23 @@ from netrobot.learning.evaluation import (
     standard_models,
 )
 from netrobot.learning.features import TrialHistory, extract_features
-from netrobot.learning.predictor import (
-    FaithfulPredictor,
-    MajorityPredictor,
-    NearestNeighbourRetrieval,
-    ReferenceClusterLabeler,
-    RobotAction,
-    ShopkeeperPredictor,
-    place_of,
-)
+from netrobot.learning.labelers import ReferenceClusterLabeler
+from netrobot.learning.labels import ResponseLabel, place_of
+from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair, read_interactions_csv, trials
 
 REAL = REAL_DATA
 
-OFFER = RobotAction("offer", "PRESENT_X", "SONY", "SONY")
-GREET = RobotAction("greet", "PRESENT_X", "SONY", "SONY")
-EXPLAIN = RobotAction("explain", "PRESENT_X", "SONY", "SONY")
-STAY = RobotAction(NONE, "WAITING", "NONE", "SERVICE_COUNTER")
-OFFER_CANON = RobotAction("offer", "PRESENT_X", "CANON", "CANON")
+OFFER = ResponseLabel("offer", "PRESENT_X", "SONY", "SONY")
+GREET = ResponseLabel("greet", "PRESENT_X", "SONY", "SONY")
+EXPLAIN = ResponseLabel("explain", "PRESENT_X", "SONY", "SONY")
+STAY = ResponseLabel(NONE, "WAITING", "NONE", "SERVICE_COUNTER")
+OFFER_CANON = ResponseLabel("offer", "PRESENT_X", "CANON", "CANON")
 TEXT = {"offer": "may I help you", "greet": "good afternoon", "explain": "it has a big zoom",
         NONE: NONE}
 
 
-def row(trial: str, action: RobotAction, **kw: object) -> ActionPair:
+def row(trial: str, action: ResponseLabel, **kw: object) -> ActionPair:
     base = {"customer_location": "SONY", "shopkeeper_location": "SERVICE_COUNTER"}
     base.update(kw)  # type: ignore[arg-type]
     return ActionPair(
@@ -51,7 +50,7 @@ def row(trial: str, action: RobotAction, **kw: object) -> ActionPair:
     )
 
 
-def history_toy() -> tuple[list[ActionPair], list[RobotAction]]:
+def history_toy() -> tuple[list[ActionPair], list[ResponseLabel]]:
     """Turn 2 looks the same in every trial ("hm" at SONY); the right answer is EXPLAIN after
     an offer and OFFER after a mere greeting: only the previous shopkeeper action tells."""
     rows, y = [], []
@@ -79,7 +78,7 @@ def test_improved_uses_the_previous_shopkeeper_action_faithful_cannot() -> None:
                                       strict=True)) == 3
 
 
-def no_thanks_toy() -> tuple[list[ActionPair], list[RobotAction]]:
+def no_thanks_toy() -> tuple[list[ActionPair], list[ResponseLabel]]:
     """The paper's VI.B failure. Customers who walk SONY -> CANON are usually offered help
     (trials n*), but one who was offered help at SONY and said "no thanks" is left alone."""
     rows, y = [], []
@@ -176,7 +175,7 @@ def test_cross_validation_splits_by_trial() -> None:
 
         def transform(self, rows):  # type: ignore[no-untyped-def]
             inv = {v: k for k, v in TEXT.items()}
-            return [RobotAction(inv[r.shopkeeper_speech], r.out_formation,
+            return [ResponseLabel(inv[r.shopkeeper_speech], r.out_formation,
                                 r.out_formation_target, r.out_shopkeeper_location) for r in rows]
 
         def utterance(self, speech, place=None):  # type: ignore[no-untyped-def]
@@ -212,7 +211,7 @@ def test_round_trip_without_pickle_toy(make, tmp_path: Path) -> None:  # type: i
     model = make().fit(rows + extra, y + extra_y)
     restored = saved_and_loaded(model, tmp_path)
     assert restored.predict(rows + extra) == model.predict(rows + extra)
-    assert all(isinstance(a, RobotAction) for a in restored.predict(rows))
+    assert all(isinstance(a, ResponseLabel) for a in restored.predict(rows))
     if hasattr(model, "predict_proba"):
         np.testing.assert_array_equal(restored.predict_proba(rows), model.predict_proba(rows))
     assert json.loads(json.dumps(restored.to_config())) == json.loads(

@@ -8,9 +8,9 @@ from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.messages import Location, PersonTrack, RobotAction, RobotState
 from netrobot.robot.client import RobotClient, RobotController
-from netrobot.sim.scenario import load_scenario
+from netrobot.shop.site import load_site
 
-SHOP = load_scenario("camera-shop")
+SHOP = load_site("camera-shop")
 SITE = "test"
 SONY_SPOT = (1.95, 3.45)
 
@@ -34,7 +34,7 @@ def facing(pose, xy):
 
 
 def test_controller_speaks_while_moving_then_presents_beside_the_product():
-    ctl = RobotController.from_scenario(SHOP)
+    ctl = RobotController.from_site(SHOP)
     customer = track(1.2, 3.2)
     statuses = [ctl.step(0.1, present(), [customer]) for _ in range(200)]
     assert statuses[5].moving and statuses[5].speaking  # speaks while moving
@@ -46,7 +46,7 @@ def test_controller_speaks_while_moving_then_presents_beside_the_product():
 
 
 def test_controller_follows_a_customer_who_walks_to_another_product():
-    ctl = RobotController.from_scenario(SHOP)
+    ctl = RobotController.from_site(SHOP)
     action = present()
     for _ in range(150):
         status = ctl.step(0.1, action, [track(1.2, 3.2)])
@@ -64,7 +64,7 @@ def test_controller_follows_a_customer_who_walks_to_another_product():
 
 
 def test_controller_ignores_its_own_track_and_avoids_others():
-    ctl = RobotController.from_scenario(SHOP, start=(1.0, 1.5, 0.0))
+    ctl = RobotController.from_site(SHOP, start=(1.0, 1.5, 0.0))
     own = track(1.0, 1.5, tid=1, agent_id="robot")
     other = track(2.8, 1.5, tid=2)
     action = RobotAction(stamp_ns=0, frame_id="world", source="t", seq=0, action_id="w",
@@ -86,7 +86,7 @@ def test_robot_client_on_the_bus(zenoh_peers):
     states: list[RobotState] = []
     subscribe_samples(other_peer, keys.kind_expr("robot", "state", site=SITE),
                       lambda key, s: states.append(s))
-    ctl = RobotController.from_scenario(SHOP)
+    ctl = RobotController.from_site(SHOP)
     with RobotClient(robot_peer, ctl, site=SITE) as client:
         tracks = SamplePublisher(other_peer, keys.key("perception", "track", 7, site=SITE),
                                  PersonTrack.schema_name, source="tracker")

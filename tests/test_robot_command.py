@@ -14,7 +14,7 @@ from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.messages import Location, RobotAction, RobotState
 
-SITE = "robotcmd"
+SITE = "camera-shop"  # the robot needs the site itself: a shipped one
 ROBOT = "robot-7"
 TEXT = "This is the Sony RX100, a pocket camera."
 
@@ -28,8 +28,8 @@ def test_robot_command_acts_on_an_action_and_stops_on_sigint(tmp_path):
         subscribe_samples(peer, keys.kind_expr("robot", "state", site=SITE),
                           lambda key, s: states.append(s))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "netrobot", "robot", "--id", ROBOT, "--scenario",
-             "camera-shop", "--speed", "1.0", *voice, "-e", endpoint, "--site", SITE],
+            [sys.executable, "-m", "netrobot", "robot", "--id", ROBOT, "--speed", "1.0", *voice,
+             "-e", endpoint, "--site", SITE],
             stderr=subprocess.PIPE, text=True)
         try:
             wait_until(lambda: len(states) >= 3, timeout=60, what="robot state from the process")
@@ -61,7 +61,8 @@ def test_robot_command_acts_on_an_action_and_stops_on_sigint(tmp_path):
     assert f"robot {ROBOT}" in err
 
 
-def test_robot_command_rejects_an_unknown_scenario():
-    result = subprocess.run([sys.executable, "-m", "netrobot", "robot", "--scenario", "nope"],
+def test_robot_command_rejects_an_unknown_site():
+    result = subprocess.run([sys.executable, "-m", "netrobot", "robot", "--site", "nope"],
                             capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "no scenario named 'nope'" in result.stderr
+    assert result.returncode == 2 and "no site named 'nope'" in result.stderr
+    assert "Traceback" not in result.stderr

@@ -5,11 +5,11 @@ import math
 import pytest
 
 from netrobot.robot.motion import MotionLimits, MotionState, Navigator, Obstacle, carrot
-from netrobot.sim.navigation import FloorGrid
-from netrobot.sim.scenario import load_scenario
+from netrobot.shop.navigation import FloorGrid
+from netrobot.shop.site import load_site
 
-SHOP = load_scenario("camera-shop")
-GRID = FloorGrid.from_scenario(SHOP, clearance=0.25)
+SHOP = load_site("camera-shop")
+GRID = FloorGrid.from_site(SHOP, clearance=0.25)
 DT = 0.1
 
 

@@ -11,12 +11,12 @@ from netrobot.robot.proxemics import (
     project_customer,
     target_pose,
 )
-from netrobot.sim.navigation import FloorGrid
-from netrobot.sim.scenario import load_scenario
+from netrobot.shop.navigation import FloorGrid
+from netrobot.shop.site import load_site
 
-SHOP = load_scenario("camera-shop")
-GEO = ShopGeometry.from_scenario(SHOP)
-GRID = FloorGrid.from_scenario(SHOP, clearance=0.25)
+SHOP = load_site("camera-shop")
+GEO = ShopGeometry.from_site(SHOP)
+GRID = FloorGrid.from_site(SHOP, clearance=0.25)
 
 
 def track(x, y, vx=0.0, vy=0.0, tid=1):
@@ -89,7 +89,7 @@ def test_face_to_face_is_personal_distance_facing_the_customer():
 def test_waiting_goes_to_the_learned_spot():
     pose = target_pose(action("waiting", "SERVICE_COUNTER", 9, 9), GEO, (1, 1, 0))
     assert pose == (5.2, 1.65, math.pi)
-    learned = ShopGeometry.from_scenario(SHOP, {"SERVICE_COUNTER": (5.0, 1.7)})
+    learned = ShopGeometry.from_site(SHOP, {"SERVICE_COUNTER": (5.0, 1.7)})
     assert target_pose(action("waiting", "SERVICE_COUNTER", 9, 9), learned, (1, 1, 0)) == \
         (5.0, 1.7, math.pi)
     assert target_pose(action("waiting"), GEO, (1, 1, 0)) == (5.2, 1.65, math.pi)

@@ -4,22 +4,22 @@ import msgspec
 import numpy as np
 import pytest
 
-from netrobot.sim.camera import CameraModel
+from netrobot.shop.camera import CameraModel
+from netrobot.shop.site import Sensor, load_site
 from netrobot.sim.depth import ROBOT_HEIGHT_M, DepthNoise, DepthRenderer, PersonPose
-from netrobot.sim.scenario import Sensor, load_scenario
 
 NO_DROP = DepthNoise(frame_drop=0.0)
 
 
 # These tests place people relative to a fixed six-sensor layout (2 x 3 grid, 2 m apart), so
-# they do not change when the shipped scenario's sensor layout does.
+# they do not change when the shipped site's sensor layout does.
 SIX_SENSORS = [Sensor(id=f"kinect-{i + 1}", x=x, y=y) for i, (x, y) in enumerate(
     [(1.0, 1.15), (3.0, 1.15), (5.0, 1.15), (1.0, 3.3), (3.0, 3.3), (5.0, 3.3)])]
 
 
 @pytest.fixture(scope="module")
 def shop():
-    return msgspec.structs.replace(load_scenario("camera-shop"), sensors=SIX_SENSORS)
+    return msgspec.structs.replace(load_site("camera-shop"), sensors=SIX_SENSORS)
 
 
 def renderer(shop, sensor_id="kinect-5", seed=1, noise=NO_DROP):

@@ -82,7 +82,8 @@ def test_live_simulator_publishes_like_the_real_shop(zenoh_peers):
         elif isinstance(sample, PersonTrack):
             assert "/truth/track/" in key
 
-    subscribe_samples(listener, f"{keys.ROOT}/{SCENARIO.site}/**", on_sample, counters=counters)
+    subscribe_samples(listener, keys.site_root(SCENARIO.site.name), on_sample,
+                      counters=counters)
     simulator = LiveSimulator(sim_peer, SCENARIO, interactions=1, seed=2, depth=True, speed=0,
                               rate_hz=5)
     with simulator:

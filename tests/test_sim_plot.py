@@ -9,8 +9,9 @@ pytest.importorskip("matplotlib")
 
 from matplotlib.image import imread
 
+from netrobot.shop.plot import plot_stop_locations
 from netrobot.sim.behaviour import shop_day
-from netrobot.sim.plot import plot_stop_locations, plot_trajectories, stop_segments
+from netrobot.sim.plot import plot_trajectories, stop_segments
 from netrobot.sim.scenario import load_scenario
 from netrobot.sim.world import Frame, Simulation
 
@@ -43,7 +44,7 @@ def test_stop_segments_find_both_roles(day):
 
 def test_plot_trajectories_writes_non_blank_png(day, tmp_path):
     scenario, frames = day
-    out = plot_trajectories(scenario, frames, tmp_path / "traj.png", title="two visits",
+    out = plot_trajectories(scenario.site, frames, tmp_path / "traj.png", title="two visits",
                             max_interactions=2)
     image = _check_png(out)
     assert float(image[..., :3].std()) > 0.05
@@ -51,13 +52,13 @@ def test_plot_trajectories_writes_non_blank_png(day, tmp_path):
 
 def test_plot_trajectories_limits_interactions(day, tmp_path):
     scenario, frames = day
-    _check_png(plot_trajectories(scenario, frames, tmp_path / "one.png", max_interactions=1))
+    _check_png(plot_trajectories(scenario.site, frames, tmp_path / "one.png", max_interactions=1))
 
 
 def test_plot_stop_locations_writes_png(day, tmp_path):
     scenario, frames = day
     stops = stop_segments(frames)
-    places = scenario.places
+    places = scenario.site.places
     xy, labels, centres, names = {}, {}, {}, {}
     for role in ("customer", "shopkeeper"):
         pts = np.array([[s.x, s.y] for s in stops if s.role == role]).reshape(-1, 2)
@@ -68,8 +69,8 @@ def test_plot_stop_locations_writes_png(day, tmp_path):
         labels[role] = np.array([used.index(k) for k in near])
         centres[role] = np.array([pts[near == k].mean(axis=0) for k in used])
         names[role] = [list(places)[k] for k in used]
-    out = plot_stop_locations(scenario, xy, labels, centres, names, tmp_path / "stops.png")
+    out = plot_stop_locations(scenario.site, xy, labels, centres, names, tmp_path / "stops.png")
     image = _check_png(out)
     assert float(image[..., :3].std()) > 0.05
     # Labels and centres are optional: plain stops still plot.
-    _check_png(plot_stop_locations(scenario, xy, None, None, None, tmp_path / "plain.png"))
+    _check_png(plot_stop_locations(scenario.site, xy, None, None, None, tmp_path / "plain.png"))

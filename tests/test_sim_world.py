@@ -65,7 +65,7 @@ def test_people_keep_off_furniture(day):
     _, frames = day
     for f in frames[::5]:
         for p in f.people:
-            for box in SCENARIO.obstacles:
+            for box in SCENARIO.site.obstacles:
                 assert not box.contains(p.x, p.y, margin=0.1), (p, box.name)
 
 
@@ -96,7 +96,7 @@ def test_present_object_geometry(day):
         customer, shopkeeper = (people[i] for i in f.formation.participants)
         if customer.walking or shopkeeper.walking:
             continue
-        display = next(d for d in SCENARIO.displays if d.product == f.formation.target)
+        display = next(d for d in SCENARIO.site.displays if d.product == f.formation.target)
         table = display.table
         assert math.dist((customer.x, customer.y), (table.x, table.y)) < 1.3
         assert math.dist((shopkeeper.x, shopkeeper.y), (table.x, table.y)) < 1.3
@@ -161,7 +161,8 @@ def test_person_blobs_in_depth_frames_sit_at_ground_truth():
     sim = Simulation(SCENARIO, seed=3, dt=1 / 30)
     for _ in range(3):
         sim.run_script(browser(sim))
-    renderers = [DepthRenderer(SCENARIO, s, seed=i) for i, s in enumerate(SCENARIO.sensors)]
+    renderers = [DepthRenderer(SCENARIO.site, s, seed=i)
+                 for i, s in enumerate(SCENARIO.site.sensors)]
     checked = 0
     for n, frame in enumerate(sim.frames(max_s=20)):
         if n % 15:

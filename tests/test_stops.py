@@ -10,7 +10,7 @@ import pytest
 from sklearn.metrics import adjusted_rand_score
 
 from netrobot.learning.episodes import read_episode, segment_tracks, stops_by_role
-from netrobot.learning.stops import MIDDLE, StopLocations, name_clusters, scenario_objects
+from netrobot.learning.stops import MIDDLE, StopLocations, name_clusters
 from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.scenario import load_scenario
 
@@ -109,7 +109,7 @@ def _true_places(episode) -> dict[str, tuple[list, list]]:
 
 def test_stop_clusters_match_true_stop_places(simulated, tmp_path):
     scenario, episode = simulated
-    model = StopLocations(scenario_objects(scenario)).fit(stops_by_role(episode))
+    model = StopLocations(scenario.site.place_positions()).fit(stops_by_role(episode))
     truth = _true_places(episode)
     pooled_true, pooled_pred = [], []
     for role, (xy, places) in truth.items():
@@ -132,6 +132,6 @@ def test_figure_2_plot(simulated, tmp_path):
 
     scenario, episode = simulated
     stops = stops_by_role(episode)
-    model = StopLocations(scenario_objects(scenario)).fit(stops)
-    out = plot_stop_clusters(model, scenario, stops, tmp_path / "fig2.png")
+    model = StopLocations(scenario.site.place_positions()).fit(stops)
+    out = plot_stop_clusters(model, scenario.site, stops, tmp_path / "fig2.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -194,11 +194,18 @@ def _alive(pid: int) -> bool:
 # -- the real thing: netrobot up --------------------------------------------------------------
 
 def test_netrobot_up_runs_router_recorder_and_robot(tmp_path):
+    import msgspec
+
+    from netrobot.shop.site import load_site, write_site
+
     port = free_port()
     site = "uptest"
     recordings = tmp_path / "recordings"
+    # the topology names its site by a file beside it, as an installation would
+    write_site(msgspec.structs.replace(load_site("camera-shop"), name=site),
+               tmp_path / "uptest-site.yaml")
     (tmp_path / "shop.yaml").write_text(f"""
-site: {site}
+site: uptest-site.yaml
 router: box
 hosts:
   box:

@@ -18,12 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from netrobot.geometry import wrap_angle as wrap
 from netrobot.perception.atc import COLUMNS, atc_text, read_atc_csv, write_atc_csv
 from netrobot.perception.metrics import clear_mot
-from netrobot.perception.tracker import TrackedPerson, Tracker, wrap
+from netrobot.perception.tracker import TrackedPerson, Tracker
 from netrobot.perception.types import Detection
+from netrobot.shop.site import SENSOR_MODELS, Sensor
 from netrobot.sim.behaviour import shop_day
-from netrobot.sim.scenario import SENSOR_DEFAULTS, Sensor, load_scenario
+from netrobot.sim.scenario import load_scenario
 from netrobot.sim.world import Frame, Script, Simulation
 
 SCENARIO = load_scenario("camera-shop")
@@ -59,7 +61,7 @@ def sees_radius(radius: float) -> Callable[[Sensor, Body], bool]:
 
 def sees_fov(s: Sensor, p: Body) -> bool:
     """The head inside the image (the camera looks down; its u axis along yaw)."""
-    d = SENSOR_DEFAULTS[s.model]
+    d = SENSOR_MODELS[s.model]
     below = s.height_m - p.height_m
     c, si = math.cos(math.radians(s.yaw_deg)), math.sin(math.radians(s.yaw_deg))
     dx, dy = p.x - s.x, p.y - s.y
@@ -120,7 +122,7 @@ def _later(delay_s: float, make: Callable[[], Script]) -> Script:
 def wanderer(sim: Simulation, stops: int, spacing: float = 0.8) -> Script:
     """A customer stopping at random free spots at least ``spacing`` from everyone else's
     spot (the simulator's browsers, when a display is crowded, stand inside each other)."""
-    room, rng = sim.scenario.room, sim.rng
+    room, rng = sim.scenario.site.room, sim.rng
     person = sim.spawn("customer", room.door.name)
     for _ in range(stops):
         x, y = room.door.x, room.door.y + 1.0

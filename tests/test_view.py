@@ -28,12 +28,12 @@ from netrobot.messages import (
     RobotAction,
     RobotState,
 )
-from netrobot.sim.scenario import load_scenario
+from netrobot.shop.site import load_site
 from netrobot.view import bridge as view_bridge
 from netrobot.view import scene
 
-SITE = "test"
-SHOP = load_scenario("camera-shop")
+SHOP = load_site("camera-shop")
+SITE = SHOP.name
 T0 = 1_800_000_000 * 10**9
 
 
@@ -243,7 +243,7 @@ def _publisher(session, domain, kind, entity, schema):
 def test_bridge_serves_tracks_utterances_depth_and_the_shop_to_a_websocket_client(zenoh_peers):
     sensor_peer, view_peer = zenoh_peers(2, site=SITE)
     stops = {"customer": [("sony", 1.2, 3.2)]}
-    bridge = view_bridge.FoxgloveBridge(view_peer, site=SITE, port=0, scenario=SHOP, stops=stops,
+    bridge = view_bridge.FoxgloveBridge(view_peer, site=SHOP, port=0, stops=stops,
                                         depth_hz=0, health_period_s=0.2)
 
     async def watch() -> FoxgloveClient:
@@ -327,4 +327,4 @@ def test_view_command_help_mentions_replay():
     result = CliRunner().invoke(cli, ["view", "--help"])
     assert result.exit_code == 0, result.output
     assert "netrobot play" in result.output and "--port" in result.output
-    assert "--model" in result.output and "--scenario" in result.output
+    assert "--model" in result.output and "--site" in result.output

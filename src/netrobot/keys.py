@@ -1,7 +1,8 @@
 """The one module that builds and parses netrobot key expressions.
 
 Scheme: ``netrobot/<site>/<domain>/<kind>/<entity-id>``, for example
-``netrobot/shop1/perception/track/17`` or ``netrobot/shop1/speech/utterance/phone-3``.
+``netrobot/camera-shop/perception/track/17`` or
+``netrobot/camera-shop/speech/utterance/phone-3``.
 Each (domain, kind) pair carries exactly one sample type, listed in :data:`KINDS`, so a
 key alone tells a subscriber which schema to expect. Liveliness tokens of running services
 live under ``netrobot/<site>/system/alive/<service>/<instance>``.
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 from netrobot.errors import KeyExprError
 
 ROOT = "netrobot"
-DEFAULT_SITE = "shop1"
+DEFAULT_SITE = "camera-shop"
 
 # (domain, kind) -> schema name of the samples published there.
 KINDS: dict[tuple[str, str], str] = {
@@ -42,7 +43,7 @@ KINDS: dict[tuple[str, str], str] = {
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
-def _check_chunk(value: str, what: str) -> str:
+def check_chunk(value: str, what: str) -> str:
     if not _CHUNK.match(value):
         raise KeyExprError(
             f"{what} {value!r} must be a non-empty run of letters, digits, '_', '-' or '.'"
@@ -74,7 +75,7 @@ def key(domain: str, kind: str, entity: str | int, *, site: str = DEFAULT_SITE) 
         known = ", ".join(f"{d}/{k}" for d, k in KINDS)
         raise KeyExprError(f"unknown key kind {domain}/{kind}; known kinds: {known}")
     return str(
-        Key(_check_chunk(site, "site"), domain, kind, _check_chunk(str(entity), "entity id"))
+        Key(check_chunk(site, "site"), domain, kind, check_chunk(str(entity), "entity id"))
     )
 
 
@@ -98,19 +99,19 @@ def schema_for_key(key_expr: str) -> str | None:
 
 def site_root(site: str = DEFAULT_SITE) -> str:
     """Key expression matching everything published on one site."""
-    return f"{ROOT}/{_check_chunk(site, 'site')}/**"
+    return f"{ROOT}/{check_chunk(site, 'site')}/**"
 
 
 def kind_expr(domain: str, kind: str, *, site: str = DEFAULT_SITE) -> str:
     """Key expression matching every entity of one kind, e.g. all tracks."""
-    return f"{ROOT}/{_check_chunk(site, 'site')}/{domain}/{kind}/*"
+    return f"{ROOT}/{check_chunk(site, 'site')}/{domain}/{kind}/*"
 
 
 def liveliness_key(service: str, instance: str, *, site: str = DEFAULT_SITE) -> str:
     """Liveliness token key of one running service instance."""
     return (
-        f"{ROOT}/{_check_chunk(site, 'site')}/system/alive/"
-        f"{_check_chunk(service, 'service')}/{_check_chunk(instance, 'instance')}"
+        f"{ROOT}/{check_chunk(site, 'site')}/system/alive/"
+        f"{check_chunk(service, 'service')}/{check_chunk(instance, 'instance')}"
     )
 
 

@@ -192,3 +192,36 @@ def subscribe_samples(
             log.exception("handler failed on %s", raw.key)
 
     return session.declare_subscriber(key_expr, callback)
+
+
+class PublisherCache:
+    """One :class:`SamplePublisher` per key, declared on first use: the keys a service
+    publishes on (one per track, sensor, phone) are known only as samples come.
+
+    Not thread-safe: one thread publishes through a cache (a service's worker, a simulator's
+    loop, a tracker under its lock)."""
+
+    def __init__(self, session: zenoh.Session, *, source: str, express: bool = False) -> None:
+        self.session = session
+        self.source = source
+        self.express = express
+        self._publishers: dict[str, SamplePublisher] = {}
+
+    def get(self, key: str, schema_name: str, *, source: str | None = None) -> SamplePublisher:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publishers[key] = SamplePublisher(
+                self.session, key, schema_name, source=source or self.source,
+                express=self.express)
+        return pub
+
+    def put(self, key: str, sample: Sample, pixels: Any = None) -> Sample:
+        """Publish ``sample`` on ``key`` (a depth frame when ``pixels`` is given), stamped
+        with the cache's source unless the sample names its own."""
+        pub = self.get(key, sample.schema_name, source=sample.source or None)
+        return pub.put_depth(sample, pixels) if pixels is not None else pub.put(sample)
+
+    def close(self) -> None:
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._publishers.clear()

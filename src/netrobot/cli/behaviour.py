@@ -12,6 +12,7 @@ from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
 from netrobot.errors import ConfigError
+from netrobot.shop.site import Site
 
 TRACK_KINDS = ("perception", "truth")
 
@@ -60,19 +61,17 @@ def segments(model_dir: Path | None, track_kind: str, settings: SessionSettings)
 @click.command()
 @_model_option(required=False)
 @tracks_option
-@click.option("--scenario", default=None,
-              help="Scenario whose products define PRESENT_X (default: the model's, else "
-                   "camera-shop).")
-@session_options()
-def formations(model_dir: Path | None, track_kind: str, scenario: str | None,
+@session_options(site_description=True)
+def formations(model_dir: Path | None, track_kind: str, site: Site,
                settings: SessionSettings) -> None:
-    """Tracks in, customer-shopkeeper formation changes (behaviour/formation/shop) out."""
+    """Tracks in, customer-shopkeeper formation changes (behaviour/formation/shop) out.
+
+    The site's products define PRESENT_X."""
     from netrobot.learning.services import FormationService
 
     model = _load(model_dir)
     with open_session(settings) as session:
-        _run(FormationService(session, model, track_kind=track_kind, scenario=scenario,
-                              site=settings.site))
+        _run(FormationService(session, model, track_kind=track_kind, site=site))
 
 
 @click.command()

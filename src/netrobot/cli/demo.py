@@ -6,9 +6,10 @@
 2. A :class:`~netrobot.learning.model.ShopkeeperModel` trained on them, cached by the
    content of the recording.
 3. Every service as its own process on loopback, explicit TCP endpoints on free ports (no
-   multicast): a Zenoh router, the recorder, segmentation, formations, behaviour, the
-   simulated robot (:func:`~netrobot.sim.live_robot.make_robot`) and the simulated
-   shop with robot-served customers (:class:`~netrobot.sim.live_robot.RobotWorld`).
+   multicast): a Zenoh router, the recorder, segmentation, formations, behaviour and the
+   robot (``netrobot robot``: a simulated body without hardware), all given the site, and
+   the simulated shop with robot-served customers
+   (:class:`~netrobot.sim.robot_world.RobotWorld`, ``python -m netrobot.demo.world``).
 4. A live transcript like the paper's Table I (per scene: the customer's speech and motion,
    the robot's speech and motion), everything recorded to ``recordings/``, and a plot of the
    trajectories.
@@ -25,10 +26,15 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from netrobot.cli.options import console
+from netrobot.shop.site import Site, write_site
+
+if TYPE_CHECKING:
+    from netrobot.sim.scenario import Scenario
 
 ROBOT_ID = "robot-1"
 SERVICES = ("recorder", "segmentation", "formation", "behaviour", "robot")
@@ -48,22 +54,30 @@ def _digest(*paths: Path) -> str:
     return h.hexdigest()[:16]
 
 
+def _sources(package) -> list[Path]:
+    """A package's Python sources: what a cached artefact it made depends on."""
+    return sorted(Path(package.__file__).parent.rglob("*.py"))
+
+
 def _training_code() -> list[Path]:
     """The learning package's sources: a model cached by an older trainer is retrained."""
     import netrobot.learning
 
-    return sorted(Path(netrobot.learning.__file__).parent.glob("*.py"))
+    return _sources(netrobot.learning)
 
 
-def training_set(scenario: str, interactions: int, seed: int, echo) -> Path:
-    """The cached training recording (simulated on first use)."""
-    from netrobot import __version__
+def training_set(shop: Scenario, interactions: int, seed: int, echo) -> Path:
+    """The cached training recording (simulated on first use), keyed by the scenario's
+    content and the simulator's code."""
+    import msgspec
+
+    import netrobot.sim
     from netrobot.sim.batch import simulate_to_mcap
-    from netrobot.sim.scenario import load_scenario
 
-    shop = load_scenario(scenario)
-    tag = hashlib.sha256(f"{__version__}/{scenario}/{interactions}/{seed}".encode()).hexdigest()
-    path = cache_dir() / "demo" / f"train-{scenario}-{interactions}-{seed}-{tag[:8]}.mcap"
+    h = hashlib.sha256(msgspec.json.encode(shop))
+    h.update(f"{interactions}/{seed}/{_digest(*_sources(netrobot.sim))}".encode())
+    name = f"train-{shop.name}-{interactions}-{seed}-{h.hexdigest()[:8]}.mcap"
+    path = cache_dir() / "demo" / name
     if path.is_file():
         echo(f"training interactions: cached {path}")
         return path
@@ -77,7 +91,7 @@ def training_set(scenario: str, interactions: int, seed: int, echo) -> Path:
     return path
 
 
-def trained_model(recording: Path, scenario: str, echo) -> Path:
+def trained_model(recording: Path, site: Site, echo) -> Path:
     """The model trained on ``recording``, cached by the recording's and the trainer's
     content."""
     from netrobot.learning.model import ShopkeeperModel, read_inputs
@@ -88,8 +102,8 @@ def trained_model(recording: Path, scenario: str, echo) -> Path:
         return directory
     echo(f"training the shopkeeper model on {recording.name}")
     t0 = time.perf_counter()
-    data = read_inputs([str(recording)], scenario, progress=False)
-    model = ShopkeeperModel(kind="improved", scenario=scenario, stops=data.stops).fit(data.rows)
+    data = read_inputs([str(recording)], site, progress=False)
+    model = ShopkeeperModel(kind="improved", site=site.name, stops=data.stops).fit(data.rows)
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     model.save(tmp, name="demo", inputs=[str(recording)])
@@ -158,24 +172,27 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
 
     from netrobot.bus.local import free_port, loopback_endpoint
     from netrobot.bus.session import SessionSettings, open_session
-    from netrobot.sim.live_robot import Transcript, load_frames
+    from netrobot.demo.transcript import Transcript
     from netrobot.sim.plot import plot_trajectories
+    from netrobot.sim.robot_world import load_frames
     from netrobot.sim.scenario import load_scenario
 
     out = console()
     echo = out.print
     shop = load_scenario(scenario)
-    site = shop.site
+    site = shop.site.name
     started = time.monotonic()
-    model_dir = trained_model(training_set(scenario, interactions, seed + 1000, echo),
-                              scenario, echo)
+    model_dir = trained_model(training_set(shop, interactions, seed + 1000, echo),
+                              shop.site, echo)
     output.mkdir(parents=True, exist_ok=True)
     run_dir = output / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)
     hub = loopback_endpoint(free_port())
+    # the services read the site as a deployment would: from a site file
+    site_file = write_site(shop.site, run_dir / "site.yaml")
 
     def endpoints() -> list[str]:
-        return ["-e", hub, "-l", loopback_endpoint(free_port()), "--site", site]
+        return ["-e", hub, "-l", loopback_endpoint(free_port()), "--site", str(site_file)]
 
     procs = Processes(run_dir)
     frames_path = run_dir / "frames.msgpack"
@@ -191,9 +208,9 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
             extra = ["--robot-id", ROBOT_ID] if command == "behave" else []
             procs.start(name, ["-m", "netrobot", command, "--model", str(model_dir),
                                "--tracks", "truth", *extra, *endpoints()])
-        procs.start("robot", ["-m", "netrobot.sim.live_robot", "robot", "--model",
-                              str(model_dir), "--speed", str(speed), "--scenario", scenario,
-                              "--robot-id", ROBOT_ID, *endpoints()])
+        procs.start("robot", ["-m", "netrobot", "robot", "--model", str(model_dir),
+                              "--speed", str(speed), "--id", ROBOT_ID, "--no-espeak",
+                              *endpoints()])
         with open_session(SessionSettings(connect=(hub,), site=site)) as session:
             deadline = time.monotonic() + 60
             while not set(SERVICES) <= _alive(session, site):
@@ -217,9 +234,10 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
             transcript.attach(session, site)
             echo("[bold]scene transcript[/bold] (t, customer, robot)")
             world = procs.start("world", [
-                "-m", "netrobot.sim.live_robot", "world", "--customers", str(customers),
+                "-m", "netrobot.demo.world", "--customers", str(customers),
                 "--seed", str(seed), "--speed", str(speed), "--scenario", scenario,
-                "--robot-id", ROBOT_ID, "--frames", str(frames_path), *endpoints()])
+                "--robot-id", ROBOT_ID, "--frames", str(frames_path),
+                *endpoints()[:-2]])
             while world.poll() is None:
                 procs.check()
                 time.sleep(0.2)
@@ -236,7 +254,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
                         if p.stat().st_mtime >= time.time() - (time.monotonic() - started) - 5)
     plot = plot or run_dir / "interaction.png"
     if frames_path.is_file():
-        plot_trajectories(shop, load_frames(frames_path), plot,
+        plot_trajectories(shop.site, load_frames(frames_path), plot,
                           title=f"{scenario}: {customers} customer(s) served by the robot")
         echo(f"wrote {plot}")
     for path in recordings:
@@ -255,11 +273,13 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
 @click.option("--speed", type=float, default=3.0, show_default=True,
               help="Simulated time per wall-clock second.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--scenario", default="camera-shop", show_default=True,
+              help="The simulated shop: a shipped scenario's name or a scenario file.")
 @click.option("--quick", is_flag=True,
               help="For CI: 1 customer, a small training set, a fast time scale.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to write the trajectory plot (default: in the run's directory).")
-def demo(output: Path, customers: int, interactions: int, speed: float, seed: int,
+def demo(output: Path, customers: int, interactions: int, speed: float, seed: int, scenario: str,
          quick: bool, plot: Path | None) -> None:
     """The robot as the shopkeeper: train on simulated human-human interactions, start every
     service as a process on loopback, serve simulated customers; print the scenes, record
@@ -267,6 +287,7 @@ def demo(output: Path, customers: int, interactions: int, speed: float, seed: in
     if quick:
         customers, interactions, speed = 1, min(interactions, 20), max(speed, 6.0)
     run_demo(output, customers=customers, interactions=interactions, speed=speed, seed=seed,
+             scenario=scenario,
              plot=plot)
 
 

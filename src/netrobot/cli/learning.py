@@ -16,6 +16,9 @@ from typing import Any
 
 import click
 
+from netrobot.cli.options import site_option
+from netrobot.keys import DEFAULT_SITE
+
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
 EVALUATED = {  # report name -> predictor factory name
     "majority": "majority",
@@ -38,11 +41,11 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _read(inputs: tuple[str, ...], scenario: str, progress: bool, stops: Any = None):
+def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None):
     from netrobot.learning.model import InputError, read_inputs
 
     try:
-        data = read_inputs(inputs, scenario, stops=stops, progress=progress)
+        data = read_inputs(inputs, site, stops=stops, progress=progress)
     except InputError as exc:
         raise click.UsageError(str(exc)) from exc
     if not data.rows:
@@ -51,8 +54,8 @@ def _read(inputs: tuple[str, ...], scenario: str, progress: bool, stops: Any = N
 
 
 def _factory(name: str) -> Callable[[], Any]:
+    from netrobot.learning.baselines import NearestNeighbourRetrieval
     from netrobot.learning.model import make_predictor
-    from netrobot.learning.predictor import NearestNeighbourRetrieval
 
     if name == "nn_retrieval":
         return NearestNeighbourRetrieval
@@ -131,9 +134,8 @@ def plot_confusion(confusion: dict[str, Any], path: Path, title: str) -> Path:
 
 _inputs = click.argument("inputs", nargs=-1, required=True,
                          type=click.Path(path_type=str))
-_scenario = click.option(
-    "--scenario", default="camera-shop", show_default=True,
-    help="Scenario of MCAP inputs (names stop locations; shipped name or YAML file).")
+_site = site_option(help="The site of MCAP inputs (its places name the stop locations): a "
+                    "shipped site's name or a site file.")
 _progress = click.option("--progress/--no-progress", default=True, show_default=True,
                          help="Progress bars on stderr.")
 
@@ -144,13 +146,13 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
               required=True, help="Model directory to write, e.g. models/shopkeeper.")
 @click.option("--predictor", type=click.Choice(PREDICTOR_CHOICES), default="improved",
               show_default=True, help="Next-action model.")
-@_scenario
+@_site
 @click.option("--folds", type=int, default=0, show_default=True,
               help="Also cross-validate (by trial) with this many folds; the manifest's "
                    "metrics are then CV metrics instead of training-set ones.")
 @click.option("--name", help="Model name in the manifest (default: the directory name).")
 @_progress
-def train(inputs: tuple[str, ...], output: Path, predictor: str, scenario: str, folds: int,
+def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, folds: int,
           name: str | None, progress: bool) -> None:
     """Train a shopkeeper model from recordings (.mcap, directories) and/or dataset CSVs.
 
@@ -163,10 +165,10 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, scenario: str, 
     if folds < 0 or folds == 1:
         raise click.UsageError("--folds must be 0 (no cross-validation) or at least 2")
     t0 = time.perf_counter()
-    data = _read(inputs, scenario, progress)
+    data = _read(inputs, site, progress)
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
-                            scenario=scenario if data.stops is not None else None,
+                            site=data.site.name if data.site is not None else None,
                             stops=data.stops).fit(data.rows, progress=progress)
     t_fit = time.perf_counter() - t0 - t_read
     if folds:
@@ -179,9 +181,8 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, scenario: str, 
                                     "read_s": round(t_read, 3), "fit_s": round(t_fit, 3)})
     if data.stops is not None and data.stop_positions:
         from netrobot.learning.plots import plot_stop_clusters
-        from netrobot.sim.scenario import load_scenario
 
-        plot_stop_clusters(data.stops, load_scenario(scenario), data.stop_positions,
+        plot_stop_clusters(data.stops, data.site, data.stop_positions,
                            output / "stop_locations.png")
     click.echo(str(output))
     click.echo(
@@ -197,11 +198,11 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, scenario: str, 
               help="Grouped (by trial) cross-validation folds.")
 @click.option("--predictor", "predictors", type=click.Choice(tuple(EVALUATED)), multiple=True,
               help="Models to compare (repeatable; default: all).")
-@_scenario
+@_site
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path),
               help="Report directory: metrics.json and a formation confusion PNG per model.")
 @_progress
-def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], scenario: str,
+def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], site: str,
              output: Path | None, progress: bool) -> None:
     """Cross-validate predictors by trial; metrics JSON on stdout.
 
@@ -213,7 +214,7 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
 
     if folds < 2:
         raise click.UsageError("--folds must be at least 2")
-    data = _read(inputs, scenario, progress)
+    data = _read(inputs, site, progress)
     names = list(predictors) or list(EVALUATED)
     results = _cv(data.rows, names, folds, progress)
     report = _clean({
@@ -243,8 +244,9 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
               help="Interactions to predict: a dataset .csv (or an .mcap recording).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("-"), show_default=True, help="JSON-lines file ('-': stdout).")
-@_scenario
-def predict(model_dir: Path, input_path: Path, output: Path, scenario: str) -> None:
+@site_option(default=None, help="The site of an MCAP input (default: the model's site): a "
+             "shipped site's name or a site file.")
+def predict(model_dir: Path, input_path: Path, output: Path, site: str | None) -> None:
     """Predict the robot's next action for every row, causally (each row from its own
     inputs and the earlier rows of its trial only).
 
@@ -256,7 +258,8 @@ def predict(model_dir: Path, input_path: Path, output: Path, scenario: str) -> N
     from netrobot.learning.model import ShopkeeperModel
 
     model = ShopkeeperModel.load(model_dir)
-    data = _read((str(input_path),), model.scenario or scenario, False, stops=model.stops)
+    data = _read((str(input_path),), site or model.site or DEFAULT_SITE, False,
+                 stops=model.stops)
     predictions = model.predict_trial(data.rows)
     lines = b"".join(
         orjson.dumps({"row": i, "trial": r.trial, "formation": p.formation,

@@ -15,16 +15,36 @@ from rich.console import Console
 
 from netrobot.bus.session import SessionSettings
 from netrobot.keys import DEFAULT_SITE
+from netrobot.shop.site import load_site, site_name
+
+SITE_HELP = ("The site: a shipped site's name or a site file (YAML); its name is the second "
+             "chunk of every key.")
+
+
+def site_option(default: str | None = DEFAULT_SITE, help: str = SITE_HELP
+                ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``--site NAME|FILE`` for commands that open no session (train, evaluate, predict)."""
+    return click.option("--site", default=default, show_default=default is not None,
+                        metavar="NAME|FILE", help=help)
 
 
 def session_options(
-    default_mode: str = "peer",
+    default_mode: str = "peer", *, site: bool = True, site_description: bool = False,
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Add -e/--connect, -l/--listen, --mode, --site, -c/--config and --cfg; pass ``settings``."""
-    return functools.partial(_decorate, default_mode=default_mode)
+    """Add -e/--connect, -l/--listen, --mode, --site, -c/--config and --cfg; pass ``settings``.
+
+    ``--site`` means the same everywhere: a site, by a shipped site's name or a site file;
+    ``settings.site`` is its name on the bus. With ``site_description`` the command also
+    gets the loaded :class:`~netrobot.shop.site.Site` as ``site`` (the layout, products and
+    sensors it needs), read before any session opens so a bad file fails at once. Commands
+    whose site comes from elsewhere (a simulation scenario names its site) pass
+    ``site=False`` and get no ``--site``."""
+    return functools.partial(_decorate, default_mode=default_mode, with_site=site,
+                             site_description=site_description)
 
 
-def _decorate(func: Callable[..., Any], *, default_mode: str) -> Callable[..., Any]:
+def _decorate(func: Callable[..., Any], *, default_mode: str, with_site: bool,
+              site_description: bool) -> Callable[..., Any]:
 
     @click.option(
         "-e",
@@ -47,12 +67,6 @@ def _decorate(func: Callable[..., Any], *, default_mode: str) -> Callable[..., A
         help="Zenoh session mode (default: peer; router for 'netrobot router').",
     )
     @click.option(
-        "--site",
-        default=DEFAULT_SITE,
-        show_default=True,
-        help="Site name: the second chunk of every key.",
-    )
-    @click.option(
         "-c",
         "--config",
         "config_file",
@@ -73,21 +87,29 @@ def _decorate(func: Callable[..., Any], *, default_mode: str) -> Callable[..., A
         connect: tuple[str, ...],
         listen: tuple[str, ...],
         mode: str | None,
-        site: str,
         config_file: Path | None,
         overrides: tuple[str, ...],
         **kwargs: Any,
     ) -> Any:
+        site = kwargs.pop("site") if with_site else DEFAULT_SITE
+        if site_description:
+            kwargs["site"] = shop = load_site(site)
+            name = shop.name
+        else:
+            name = site_name(site)
         settings = SessionSettings(
             mode=mode or default_mode,
             connect=connect,
             listen=listen,  # type: ignore[arg-type]
             config_file=config_file,
-            site=site,
+            site=name,
             overrides=overrides,
         )
         return func(*args, settings=settings, **kwargs)
 
+    if with_site:
+        wrapper = click.option("--site", default=DEFAULT_SITE, show_default=True,
+                               metavar="NAME|FILE", help=SITE_HELP)(wrapper)
     return wrapper
 
 

@@ -10,22 +10,8 @@ import msgspec
 from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
-from netrobot.errors import ConfigError
 from netrobot.messages import PersonTrack
-from netrobot.sim.scenario import load_scenario
-
-scenario_option = click.option(
-    "--scenario", default="camera-shop", show_default=True,
-    help="Scenario (name or YAML file) whose sensors give the extrinsics.")
-
-
-def _sensor(scenario_name: str, sensor_id: str):
-    shop = load_scenario(scenario_name)
-    for sensor in shop.sensors:
-        if sensor.id == sensor_id:
-            return shop, sensor
-    known = ", ".join(s.id for s in shop.sensors)
-    raise ConfigError(f"no sensor {sensor_id!r} in scenario {shop.name!r}; known: {known}")
+from netrobot.shop.site import Site
 
 
 def _run(service, stop) -> None:
@@ -35,18 +21,18 @@ def _run(service, stop) -> None:
 
 @click.command()
 @click.option("--sensor", "sensor_id", required=True, help="Sensor id, e.g. kinect-1.")
-@scenario_option
-@session_options()
-def detect(sensor_id: str, scenario: str, settings: SessionSettings) -> None:
-    """Person detector for one ceiling sensor: depth frames in, detections out."""
+@session_options(site_description=True)
+def detect(sensor_id: str, site: Site, settings: SessionSettings) -> None:
+    """Person detector for one ceiling sensor of the site (its pose and model give the
+    camera): depth frames in, detections out."""
     import cv2
 
     from netrobot.perception.detector import PersonDetector
     from netrobot.perception.services import DetectorService
-    from netrobot.sim.camera import CameraModel
+    from netrobot.shop.camera import CameraModel
 
     cv2.setNumThreads(1)  # one core per sensor: OpenCV's own threads only add contention
-    _, sensor = _sensor(scenario, sensor_id)
+    sensor = site.sensor(sensor_id)
     detector = PersonDetector(camera=CameraModel.from_sensor(sensor), sensor_id=sensor_id)
     stop = stop_event()
     with open_session(settings) as session:

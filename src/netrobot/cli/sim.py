@@ -8,6 +8,7 @@ import click
 
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
+from netrobot.shop.site import load_site
 from netrobot.sim.scenario import builtin_scenarios, load_scenario
 
 
@@ -56,7 +57,10 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
     show_default=True,
     help="Live mode: times real time (0 = as fast as possible).",
 )
-@session_options()
+@click.option("--site", default=None, metavar="NAME|FILE",
+              help="Simulate the scenario's people in this site (a shipped site's name or a "
+                   "site file; default: the scenario's own site).")
+@session_options(site=False)
 def simulate(
     scenario: str,
     interactions: int,
@@ -67,15 +71,18 @@ def simulate(
     plot_path: Path | None,
     live: bool,
     speed: float,
+    site: str | None,
     settings: SessionSettings,
 ) -> None:
-    """Simulate human-human camera-shop interactions with sensors, phones and ground truth.
+    """Simulate human-human shop interactions with sensors, phones and ground truth.
 
     Batch (default): write N interactions to MCAP with a progress bar. Live (--live):
     publish depth frames, phone utterances and ground truth (netrobot/<site>/truth/**) on
-    the bus, as the real shop would.
+    the bus, as the real shop would, on the site's keys.
     """
     shop = load_scenario(scenario)
+    if site is not None:
+        shop = shop.in_site(load_site(site))
     if live:
         _run_live(shop, interactions, seed, depth, rate_hz, speed, settings)
         return
@@ -100,7 +107,7 @@ def simulate(
     if plot_path is not None:
         from netrobot.sim.plot import plot_trajectories
 
-        click.echo(f"plot: {plot_trajectories(shop, result.frames, plot_path)}", err=True)
+        click.echo(f"plot: {plot_trajectories(shop.site, result.frames, plot_path)}", err=True)
 
 
 def _run_live(

@@ -49,7 +49,7 @@ def up(topology_file: Path, host: str, state_dir: Path | None, config_dir: Path 
                             stop_timeout_s=stop_timeout, on_event=show)
     if not spec.services:
         click.echo(f"host {host} has no services in {topology_file}", err=True)
-    click.echo(f"supervising {len(spec.services)} services of {host} (site {topology.site}); "
+    click.echo(f"supervising {len(spec.services)} services of {host} (site {topology.site_name}); "
                f"logs in {supervisor.log_dir}", err=True)
     with supervisor:
         stop.wait()

@@ -8,6 +8,7 @@ import click
 
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
+from netrobot.shop.site import Site
 
 
 @click.command()
@@ -15,16 +16,14 @@ from netrobot.cli.options import session_options, stop_event
               help="Address to serve on; 0.0.0.0 to let other machines connect.")
 @click.option("--port", type=int, default=8765, show_default=True,
               help="WebSocket port; 0 picks a free one.")
-@click.option("--scenario", default="camera-shop", show_default=True,
-              help="Scenario (name or YAML file) whose room and furniture are drawn; "
-              "'none' draws no shop.")
+@click.option("--no-shop", is_flag=True, help="Do not draw the site's room and furniture.")
 @click.option("--model", "model_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Trained model directory whose learned stop locations are drawn.")
 @click.option("--depth-hz", type=float, default=5.0, show_default=True,
               help="Most depth images per sensor and second (0 = every frame).")
-@session_options()
-def view(host: str, port: int, scenario: str, model_dir: Path | None, depth_hz: float,
-         settings: SessionSettings) -> None:
+@session_options(site_description=True)
+def view(host: str, port: int, no_shop: bool, model_dir: Path | None, depth_hz: float,
+         site: Site, settings: SessionSettings) -> None:
     """Serve the site to Foxglove over the foxglove-sdk WebSocket server.
 
     People, robot, stop locations and formations as a 3D scene (frame 'world'), depth frames
@@ -34,16 +33,14 @@ def view(host: str, port: int, scenario: str, model_dir: Path | None, depth_hz: 
     For a replay, run 'netrobot play FILE.mcap' alongside (same --site and session options):
     the view shows whatever is on the bus.
     """
-    from netrobot.sim.scenario import load_scenario
     from netrobot.view.bridge import FoxgloveBridge
     from netrobot.view.scene import load_stop_locations
 
-    shop = None if scenario.lower() == "none" else load_scenario(scenario)
     stops = load_stop_locations(model_dir) if model_dir is not None else None
     stop = stop_event()
     with open_session(settings) as session:
-        bridge = FoxgloveBridge(session, site=settings.site, host=host, port=port,
-                                scenario=shop, stops=stops, depth_hz=depth_hz)
+        bridge = FoxgloveBridge(session, site=settings.site if no_shop else site, host=host,
+                                port=port, stops=stops, depth_hz=depth_hz)
         with bridge:
             click.echo(f"Foxglove: connect to {bridge.url}", err=True)
             link = bridge.app_url()

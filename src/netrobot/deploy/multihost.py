@@ -35,7 +35,7 @@ from netrobot.recording.merge import merge_files, sequence_gaps
 from netrobot.recording.reader import read_messages
 
 HOSTS = ("compute", "sensors", "robot")
-SITE = "lab"
+SITE = "camera-shop"  # its services (robot, simulator) read the shipped site
 ROBOT_ID = "robot-1"
 
 

@@ -137,7 +137,7 @@ def render_host(topology: Topology, host: str, secrets: Mapping[str, str] | None
                 executable: str = systemd.DEFAULT_EXECUTABLE) -> dict[str, str]:
     """Relative path -> text of everything one host needs, sorted by path."""
     comment = (f"Rendered by 'netrobot deploy render' for host {host} of site "
-               f"{topology.site}: edit the topology, not this file.")
+               f"{topology.site_name}: edit the topology, not this file.")
     files = {CLIENT: to_json5(client_config(topology, host, secrets), comment)}
     if host == topology.router:
         files[ROUTER] = to_json5(router_config(topology), comment)

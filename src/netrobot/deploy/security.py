@@ -103,7 +103,7 @@ def host_names(topology: Topology, host: str) -> list[str]:
 
 def site_key(topology: Topology, relative: str) -> str:
     """``perception/**`` -> ``netrobot/<site>/perception/**``, checked as a key expression."""
-    full = f"{keys.ROOT}/{topology.site}/{relative.strip('/')}"
+    full = f"{keys.ROOT}/{topology.site_name}/{relative.strip('/')}"
     try:
         zenoh.KeyExpr(full)
     except (zenoh.ZError, ValueError) as exc:
@@ -301,7 +301,7 @@ def write_certs(topology: Topology, out_dir: str | Path, *, force: bool = False,
     written: list[Path] = []
     ca: tuple[ec.EllipticCurvePrivateKey, x509.Certificate] | None = None
     if force or not (ca_cert_path.exists() or ca_key_path.exists()):
-        ca = new_ca(topology.site, days=ca_days)
+        ca = new_ca(topology.site_name, days=ca_days)
         _write_new(ca_key_path, _pem_key(ca[0]), private=True, force=True)
         _write_new(ca_cert_path, _pem_cert(ca[1]), private=False, force=True)
         written += [ca_cert_path, ca_key_path]

@@ -3,7 +3,7 @@ services run where with which arguments.
 
 A topology is YAML (``deploy/shop.yaml`` is the shipped example)::
 
-    site: shop1
+    site: camera-shop               # a shipped site's name, or a site file
     router: compute                 # the host that runs the site's Zenoh router
     security: {tls: true, auth: true}
     hosts:
@@ -34,7 +34,8 @@ from pathlib import Path
 
 import msgspec
 
-from netrobot.errors import ConfigError
+from netrobot.errors import ConfigError, KeyExprError
+from netrobot.shop.site import is_site_file, site_name
 from netrobot.yamlfile import read_yaml
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9-]{0,62}$")
@@ -81,11 +82,18 @@ class AclSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 class Topology(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     site: str
+    """The site: a shipped site's name or a site file (relative to the topology file); every
+    service gets it as ``--site``."""
     router: str
     hosts: dict[str, HostSpec]
     security: SecuritySpec = SecuritySpec()
     acl: dict[str, AclSpec] = {}
     """Per host user; a host not listed may put and subscribe anything (no ACL for it)."""
+
+    @property
+    def site_name(self) -> str:
+        """The site's name on the bus (read from the site file when one is given)."""
+        return site_name(self.site)
 
     @property
     def router_host(self) -> HostSpec:
@@ -108,8 +116,12 @@ class Topology(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 def check(topology: Topology, origin: str = "topology") -> Topology:
     """Cross-field rules msgspec cannot express; raises :class:`ConfigError` naming them."""
-    if not NAME.match(topology.site):
-        raise ConfigError(f"{origin}: site {topology.site!r} is not a valid name")
+    try:
+        name = topology.site_name
+    except (ConfigError, KeyExprError) as exc:
+        raise ConfigError(f"{origin}: site: {exc}") from None
+    if not NAME.match(name):
+        raise ConfigError(f"{origin}: site name {name!r} must match {NAME.pattern}")
     if topology.router not in topology.hosts:
         raise ConfigError(f"{origin}: router host {topology.router!r} is not among the hosts "
                           f"{sorted(topology.hosts)}")
@@ -134,5 +146,10 @@ def check(topology: Topology, origin: str = "topology") -> Topology:
 
 
 def load_topology(path: str | Path) -> Topology:
-    """Read and validate a topology YAML file."""
-    return check(read_yaml(path, Topology, "topology"), str(path))
+    """Read and validate a topology YAML file; a site file it names relative to itself is
+    made absolute (the services run elsewhere)."""
+    topology = read_yaml(path, Topology, "topology")
+    if is_site_file(topology.site) and not Path(topology.site).is_absolute():
+        resolved = (Path(path).parent / topology.site).resolve()
+        topology = msgspec.structs.replace(topology, site=str(resolved))
+    return check(topology, str(path))

@@ -62,10 +62,10 @@ from netrobot.learning.formations import (
 )
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
-from netrobot.learning.stops import StopLocations, scenario_objects, scenario_products
+from netrobot.learning.stops import StopLocations
 from netrobot.messages import AsrUtterance, InteractionEvent, PersonTrack
 from netrobot.recording.reader import read_messages
-from netrobot.sim.scenario import Scenario, load_scenario
+from netrobot.shop.site import Site, load_site
 
 ROLES = ("customer", "shopkeeper")
 STALE_S = 0.5
@@ -446,7 +446,7 @@ def _row(ctx: EpisodeContext, trial: Trial, index: int, act: Action,
 
 def rows_from_episode(
     episode: Episode,
-    scenario: Scenario,
+    site: Site,
     *,
     stops: StopLocations | None = None,
     formation_config: FormationConfig | None = None,
@@ -458,9 +458,9 @@ def rows_from_episode(
     """The action-pair rows of an episode, and the stop model used (fitted here if None)."""
     segment_tracks(episode, **(segment_params or {}))
     if stops is None:
-        stops = StopLocations(scenario_objects(scenario)).fit(stops_by_role(episode))
+        stops = StopLocations(site.place_positions()).fit(stops_by_role(episode))
     classifier = FormationClassifier(
-        scenario_products(scenario), formation_config,
+        site.product_positions(), formation_config,
         locate=lambda x, y: stops.label(x, y, "shopkeeper"),
     )
     ctx = EpisodeContext(episode, stops, FormationTimeline.classify(episode, classifier),
@@ -481,7 +481,7 @@ def rows_from_episode(
 
 def rows_from_recording(
     paths: str | Path | Iterable[str | Path],
-    scenario: Scenario | str | None = None,
+    site: Site | str | None = None,
     *,
     stops: StopLocations | None = None,
     use_truth_tracks: bool = True,
@@ -491,17 +491,17 @@ def rows_from_recording(
 ) -> list[ActionPair]:
     """Read recordings and turn them into :class:`ActionPair` rows.
 
-    ``scenario`` (a :class:`Scenario`, a shipped name or a YAML path; default
-    ``camera-shop``) gives the objects stop locations are named after and where the products
-    are; ``stops`` is a fitted stop model to use instead of fitting one on these recordings
+    ``site`` (a :class:`~netrobot.shop.site.Site`, a shipped site's name or a site file;
+    default ``camera-shop``) gives the places stop locations are named after and where the
+    products are; ``stops`` is a fitted stop model to use instead of fitting one on these recordings
     (fit on training recordings, reuse for test ones, so labels mean the same).
     """
     if isinstance(paths, str | Path):
         paths = [paths]
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario or "camera-shop")
+    if not isinstance(site, Site):
+        site = load_site(site or "camera-shop")
     episode = read_episode(paths, use_truth_tracks=use_truth_tracks, progress=progress)
-    rows, _ = rows_from_episode(episode, scenario, stops=stops,
+    rows, _ = rows_from_episode(episode, site, stops=stops,
                                 formation_config=formation_config,
                                 segment_params=segment_params)
     return rows

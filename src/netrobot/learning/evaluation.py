@@ -30,6 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from netrobot.learning.baselines import (
+    FaithfulPredictor,
+    MajorityPredictor,
+    NearestNeighbourRetrieval,
+)
 from netrobot.learning.features import (
     OFFER_HELP,
     SPEECH,
@@ -37,24 +42,15 @@ from netrobot.learning.features import (
     TrialHistory,
     extract_features,
 )
-from netrobot.learning.predictor import (
-    ActionLabeler,
-    FaithfulPredictor,
-    MajorityPredictor,
-    NearestNeighbourRetrieval,
-    Predictor,
-    ReferenceClusterLabeler,
-    RobotAction,
-    ShopkeeperPredictor,
-    place_of,
-    spatial_of,
-)
+from netrobot.learning.labelers import ActionLabeler, ReferenceClusterLabeler
+from netrobot.learning.labels import ResponseLabel, place_of, spatial_of
+from netrobot.learning.predictor import Predictor, ShopkeeperPredictor
 from netrobot.learning.rows import FORMATIONS, NONE, ActionPair
 
 # -- metrics --------------------------------------------------------------------------------
 
 
-def spatial_accuracy(predicted: Sequence[RobotAction], actual: Sequence[RobotAction]) -> float:
+def spatial_accuracy(predicted: Sequence[ResponseLabel], actual: Sequence[ResponseLabel]) -> float:
     """Share of rows whose formation, formation target and location are all right."""
     if not actual:
         return float("nan")
@@ -114,7 +110,7 @@ def speech_similarity(
 
 
 def formation_confusion(
-    predicted: Sequence[RobotAction], actual: Sequence[RobotAction]
+    predicted: Sequence[ResponseLabel], actual: Sequence[ResponseLabel]
 ) -> dict[str, Any]:
     """``{"labels": [...], "matrix": [[...]]}``: rows actual, columns predicted formation."""
     labels = list(FORMATIONS) + sorted(
@@ -142,12 +138,12 @@ def offered_before(rows: Sequence[ActionPair]) -> list[bool]:
 # -- cross-validation -----------------------------------------------------------------------
 
 
-def _as_action(label: Hashable) -> RobotAction:
-    if isinstance(label, RobotAction):
+def _as_action(label: Hashable) -> ResponseLabel:
+    if isinstance(label, ResponseLabel):
         return label
     if isinstance(label, tuple) and len(label) == 4:
-        return RobotAction(*label)
-    raise TypeError(f"a model predicted {label!r}, not a RobotAction")
+        return ResponseLabel(*label)
+    raise TypeError(f"a model predicted {label!r}, not a ResponseLabel")
 
 
 def cross_validate(

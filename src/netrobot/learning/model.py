@@ -7,13 +7,14 @@ robot) loads. It holds
   utterances, and the typical utterance of every cluster;
 * a predictor of the next robot action (``kind``: ``"improved"``
   :class:`~netrobot.learning.predictor.ShopkeeperPredictor`, ``"faithful"``
-  :class:`~netrobot.learning.predictor.FaithfulPredictor` or ``"majority"``
-  :class:`~netrobot.learning.predictor.MajorityPredictor`) whose classes are
-  :class:`~netrobot.learning.predictor.RobotAction` (speech cluster id or ``NONE``, output
+  :class:`~netrobot.learning.baselines.FaithfulPredictor` or ``"majority"``
+  :class:`~netrobot.learning.baselines.MajorityPredictor`) whose classes are
+  :class:`~netrobot.learning.labels.ResponseLabel` (speech cluster id or ``NONE``, output
   formation, its target, shopkeeper location);
 * optionally the :class:`~netrobot.learning.stops.StopLocations` the rows were labelled
   with (when trained from MCAP recordings: a robot needs them to name where people are),
-  and the scenario name.
+  and the name of the site it was trained in (models saved before sites existed stored a
+  scenario name there, which is the same name).
 
 **Junk speech.** Utterances in a junk cluster (low cohesion: its members share a few words
 but do not say the same thing) or in no cluster keep their own class in training
@@ -46,6 +47,7 @@ from typing import Any, Literal
 import msgspec
 import numpy as np
 
+from netrobot.learning.baselines import FaithfulPredictor, MajorityPredictor
 from netrobot.learning.evaluation import (
     SpeechSimilarity,
     action_accuracy,
@@ -53,18 +55,14 @@ from netrobot.learning.evaluation import (
     spatial_accuracy,
 )
 from netrobot.learning.features import TrialHistory
+from netrobot.learning.labelers import ClustererLabeler
+from netrobot.learning.labels import ResponseLabel, place_of
 from netrobot.learning.model_store import ModelError, StoredModel, load_model, save_model
-from netrobot.learning.predictor import (
-    ClustererLabeler,
-    FaithfulPredictor,
-    MajorityPredictor,
-    RobotAction,
-    ShopkeeperPredictor,
-    place_of,
-)
+from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.stops import StopLocations
 from netrobot.learning.utterances import UNASSIGNED, UtteranceClusterer
+from netrobot.shop.site import Site, load_site
 
 PredictorKind = Literal["improved", "faithful", "majority"]
 PREDICTORS: dict[str, type] = {
@@ -105,15 +103,15 @@ class Prediction(msgspec.Struct, frozen=True, kw_only=True):
     confidence: float
 
     @property
-    def action(self) -> RobotAction:
-        return RobotAction(self.speech_cluster, self.formation, self.target, self.location)
+    def action(self) -> ResponseLabel:
+        return ResponseLabel(self.speech_cluster, self.formation, self.target, self.location)
 
 
-def _as_action(label: Any) -> RobotAction:
-    if isinstance(label, RobotAction):
+def _as_action(label: Any) -> ResponseLabel:
+    if isinstance(label, ResponseLabel):
         return label
     if isinstance(label, (tuple, list)) and len(label) == 4:
-        return RobotAction(*(str(v) for v in label))
+        return ResponseLabel(*(str(v) for v in label))
     raise ModelError(f"predictor class {label!r} is not a robot action")
 
 
@@ -144,7 +142,8 @@ class ShopkeeperModel:
     """Fitted speech clusters and next-action predictor; see the module docstring."""
 
     kind: str = "improved"
-    scenario: str | None = None
+    site: str | None = None
+    """The name of the site the rows came from (None for rows from dataset CSV files)."""
     stops: StopLocations | None = None
     clusterer_params: dict[str, Any] | None = None
     predictor_params: dict[str, Any] | None = None
@@ -170,7 +169,7 @@ class ShopkeeperModel:
         # the training rows get the clusters the clustering gave them (``labels_``), not a
         # re-prediction: nearest-centroid prediction rejects the farthest ~5% of members
         labels = iter(self.clusterer.labels_.tolist())
-        y = [RobotAction(NONE if r.shopkeeper_speech == NONE else str(next(labels)),
+        y = [ResponseLabel(NONE if r.shopkeeper_speech == NONE else str(next(labels)),
                          r.out_formation, r.out_formation_target, r.out_shopkeeper_location)
              for r in rows]
         steps.update()
@@ -189,20 +188,20 @@ class ShopkeeperModel:
     def clusterer(self) -> UtteranceClusterer:
         return self.labeler_.clusterer
 
-    def labels(self, rows: Sequence[ActionPair]) -> list[RobotAction]:
+    def labels(self, rows: Sequence[ActionPair]) -> list[ResponseLabel]:
         """The actual robot-action classes of recorded rows (in this model's clusters)."""
         return self.labeler_.transform(rows)
 
     def utterance(self, speech_cluster: str, place: str | None = None) -> str:
         """What the robot says for a speech class (at ``place``: the typical utterance said
-        there, see :func:`~netrobot.learning.predictor.placed_utterances`); ``""`` for
+        there, see :func:`~netrobot.learning.labelers.placed_utterances`); ``""`` for
         silence/junk/unassigned."""
         text = self.labeler_.utterance(speech_cluster, place)
         return "" if text == NONE else text
 
     # -- prediction ---------------------------------------------------------------------------
     def _predict_one(self, history: TrialHistory, prefix: list[ActionPair],
-                     row: ActionPair) -> tuple[RobotAction, float]:
+                     row: ActionPair) -> tuple[ResponseLabel, float]:
         predictor = self.predictor_
         if hasattr(predictor, "predict_next"):
             label, confidence = predictor.predict_next(history, row)
@@ -217,7 +216,7 @@ class ShopkeeperModel:
             return _as_action(predictor.classes_[j]), float(p[j])
         return _as_action(predictor.predict(batch)[-1]), 1.0
 
-    def _prediction(self, action: RobotAction, confidence: float) -> Prediction:
+    def _prediction(self, action: ResponseLabel, confidence: float) -> Prediction:
         return Prediction(formation=action.formation, target=action.formation_target,
                           location=action.location,
                           utterance=self.utterance(action.speech, place_of(action)),
@@ -297,7 +296,7 @@ class ShopkeeperModel:
                 "kind": MODEL_KIND,
                 "version": MODEL_VERSION,
                 "predictor": self.kind,
-                "scenario": self.scenario,
+                "site": self.site,
                 "clusterer_params": self.clusterer_params,
                 "predictor_params": self.predictor_params,
                 "n_rows": self.n_rows_,
@@ -332,7 +331,7 @@ class ShopkeeperModel:
         if kind not in PREDICTORS:
             raise ModelError(f"unknown predictor {kind!r} in model")
         stops_cfg = config.get("stops")
-        self = cls(kind=kind, scenario=meta.get("scenario"),
+        self = cls(kind=kind, site=meta.get("site", meta.get("scenario")),
                    stops=None if stops_cfg is None else StopLocations.from_config(stops_cfg),
                    clusterer_params=meta.get("clusterer_params"),
                    predictor_params=meta.get("predictor_params"))
@@ -365,7 +364,7 @@ class ShopkeeperModel:
              parameters: dict[str, Any] | None = None) -> StoredModel:
         """Write the versioned model directory (see :mod:`netrobot.learning.model_store`)."""
         directory = Path(directory)
-        params = {"predictor": self.kind, "scenario": self.scenario,
+        params = {"predictor": self.kind, "site": self.site,
                   "clusterer": self.clusterer_params or {}, "n_rows": self.n_rows_,
                   "n_trials": self.n_trials_, "n_classes": self.n_classes_,
                   "n_speech_clusters": int(self.clusterer.n_clusters_),
@@ -402,6 +401,8 @@ class TrainingData:
     """The stop model fitted on (or given for) the MCAP inputs; None without MCAP."""
     stop_positions: dict[str, np.ndarray] | None = None
     """Stop positions per role of the MCAP inputs (for the stop-location plot)."""
+    site: Site | None = None
+    """The site of the MCAP inputs; None without MCAP."""
 
 
 def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
@@ -429,17 +430,16 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
     return out
 
 
-def read_inputs(paths: Iterable[str | Path], scenario: str | Any = "camera-shop", *,
+def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
                 stops: StopLocations | None = None, progress: bool = False) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
-    ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart."""
+    ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
+    ``site`` (a site, a shipped site's name or a site file) names the stop locations."""
     from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
-    from netrobot.learning.stops import scenario_objects
-    from netrobot.sim.scenario import Scenario, load_scenario
 
     groups = expand_inputs(paths)
     files = [f for _, fs in groups for f in fs]
@@ -448,7 +448,7 @@ def read_inputs(paths: Iterable[str | Path], scenario: str | Any = "camera-shop"
     shop = None
     positions: dict[str, list[np.ndarray]] = {}
     if n_mcap:
-        shop = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        shop = site if isinstance(site, Site) else load_site(site)
         for g, (kind, fs) in enumerate(groups):
             if kind == "mcap":
                 episode = read_episode(fs, progress=progress)
@@ -458,7 +458,7 @@ def read_inputs(paths: Iterable[str | Path], scenario: str | Any = "camera-shop"
                 episodes[g] = episode
         merged = {r: np.concatenate(v).reshape(-1, 2) for r, v in positions.items()}
         if stops is None:
-            stops = StopLocations(scenario_objects(shop)).fit(merged)
+            stops = StopLocations(shop.place_positions()).fit(merged)
     rows: list[ActionPair] = []
     for g, (kind, fs) in enumerate(groups):
         if kind == "csv":
@@ -470,7 +470,7 @@ def read_inputs(paths: Iterable[str | Path], scenario: str | Any = "camera-shop"
         rows += got
     return TrainingData(rows, files, stops,
                         {r: np.concatenate(v).reshape(-1, 2) for r, v in positions.items()}
-                        if n_mcap else None)
+                        if n_mcap else None, shop)
 
 
 __all__ = [

@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -109,3 +110,19 @@ def load_model(directory: str | Path) -> StoredModel:
     if manifest.get("format") != FORMAT:
         raise ModelError(f"{directory}: format {manifest.get('format')!r}, expected {FORMAT!r}")
     return StoredModel(manifest, config, arrays)
+
+
+def check_kind(config: Mapping[str, Any], kind: str) -> None:
+    """Refuse a saved part's config that is not of ``kind`` (its ``"kind"`` entry)."""
+    if config.get("kind") != kind:
+        raise ValueError(f"not a {kind} config: kind={config.get('kind')!r}")
+
+
+def prefixed(prefix: str, arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A part's arrays under ``prefix`` (``"encoder."``), as its owner saves them."""
+    return {prefix + k: v for k, v in arrays.items()}
+
+
+def unprefixed(prefix: str, arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays saved under ``prefix``, without it: what the part itself loads."""
+    return {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}

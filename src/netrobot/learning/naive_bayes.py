@@ -42,7 +42,8 @@ large class on long inputs; the improved predictor uses the multinomial where th
 Everything is pure computation on in-memory features (see :mod:`netrobot.learning.features`).
 
 **Saving without pickle**: ``to_config()`` (JSON-able: parameters, weights, vocabularies,
-class labels via :func:`encode_labels`) and ``to_arrays()`` (class counts and each group's
+class labels via :func:`netrobot.learning.labels.encode_labels`) and ``to_arrays()``
+(class counts and each group's
 sparse count matrix as its CSR ``data``/``indices``/``indptr``, loadable with
 ``np.load(allow_pickle=False)``); ``WeightedNaiveBayes.from_arrays(config, arrays)`` rebuilds
 exactly the same score tables, so its predictions are identical.
@@ -59,6 +60,7 @@ import numpy as np
 from scipy import sparse
 
 from netrobot.learning.features import Features
+from netrobot.learning.labels import decode_labels, encode_labels
 
 IgrMode = Literal["group", "term"]
 EventModel = Literal["present", "multinomial", "bernoulli"]
@@ -110,49 +112,6 @@ def information_gain_ratio(
     return sum(
         n_t / total * _igr_discrete([t in v for v in values], labels) for t, n_t in df.items()
     )
-
-
-def encode_labels(labels: Sequence[Hashable]) -> dict[str, Any]:
-    """Class labels as JSON: ``{"kind": ..., "values": [...]}``.
-
-    Kinds: ``"str"``, ``"int"``, ``"robot_action"`` (any namedtuple of strings whose class is
-    :class:`netrobot.learning.predictor.RobotAction`: a list of its 4 strings) and
-    ``"tuple"`` (plain tuples of strings, e.g. spatial targets). Mixed kinds are refused.
-    """
-    values = list(labels)
-    kinds = {_label_kind(v) for v in values}
-    if len(kinds) > 1:
-        raise TypeError(f"cannot encode labels of mixed kinds {sorted(kinds)}")
-    kind = kinds.pop() if kinds else "str"
-    if kind in ("robot_action", "tuple"):
-        return {"kind": kind, "values": [[str(x) for x in v] for v in values]}  # type: ignore[union-attr]
-    return {"kind": kind, "values": values}
-
-
-def decode_labels(encoded: Mapping[str, Any]) -> list[Hashable]:
-    """Inverse of :func:`encode_labels`."""
-    kind, values = encoded["kind"], encoded["values"]
-    if kind == "robot_action":
-        from netrobot.learning.predictor import RobotAction
-
-        return [RobotAction(*v) for v in values]
-    if kind == "tuple":
-        return [tuple(v) for v in values]
-    if kind == "int":
-        return [int(v) for v in values]
-    if kind == "str":
-        return [str(v) for v in values]
-    raise ValueError(f"unknown label kind {kind!r}")
-
-
-def _label_kind(label: Hashable) -> str:
-    if isinstance(label, tuple) and all(isinstance(x, str) for x in label):
-        return "robot_action" if type(label).__name__ == "RobotAction" else "tuple"
-    if isinstance(label, str):
-        return "str"
-    if isinstance(label, int | np.integer) and not isinstance(label, bool):
-        return "int"
-    raise TypeError(f"cannot serialise class label {label!r} ({type(label).__name__})")
 
 
 def _sorted_classes(labels: Sequence[Hashable]) -> list[Hashable]:

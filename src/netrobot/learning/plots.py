@@ -1,6 +1,6 @@
 """Pictures of what was learned, for checking by eye (matplotlib, Agg canvas, no display).
 
-The drawing itself lives in :mod:`netrobot.sim.plot` (floor plan, stop scatter); this module
+The drawing itself lives in :mod:`netrobot.shop.plot` (floor plan, stop scatter); this module
 only feeds it a fitted model, so simulated and learned plots look the same.
 """
 
@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from netrobot.learning.stops import StopLocations
-from netrobot.sim.plot import plot_stop_locations
-from netrobot.sim.scenario import Scenario
+from netrobot.shop.plot import plot_stop_locations
+from netrobot.shop.site import Site
 
 
 def plot_stop_clusters(
     model: StopLocations,
-    scenario: Scenario,
+    site: Site,
     stops_by_role: Mapping[str, np.ndarray],
     path: str | Path,
 ) -> Path:
@@ -28,7 +28,7 @@ def plot_stop_clusters(
     xy = {r: np.asarray(v, dtype=float).reshape(-1, 2) for r, v in stops_by_role.items()}
     labels = {r: model.predict(r, v) for r, v in xy.items() if r in model.centres_ and len(v)}
     return plot_stop_locations(
-        scenario,
+        site,
         xy,
         labels,
         {r: model.centres_[r] for r in model.roles},

@@ -39,10 +39,8 @@ from __future__ import annotations
 import itertools
 import logging
 import math
-import queue
 import threading
 import uuid
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,7 +49,8 @@ import msgspec
 import zenoh
 
 from netrobot import keys
-from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.bus.pubsub import subscribe_samples
+from netrobot.errors import ConfigError
 from netrobot.learning.features import TrialHistory
 from netrobot.learning.formations import (
     KIND_OF_TRUTH,
@@ -91,7 +90,6 @@ STALE_S = 0.5
 EXPIRE_S = 3.0
 """A track not heard of for this long (in stamp time) has left: its segment is closed, its
 interaction over. Simulated truth tracks simply stop; tracker tracks also say ``lost``."""
-INBOX_SIZE = 20_000
 KIND_OF_LABEL = {label: kind for kind, label in KIND_OF_TRUTH.items()}
 """Dataset formation label -> bus :data:`~netrobot.messages.FormationKind` (the inverse of
 :data:`~netrobot.learning.formations.KIND_OF_TRUTH`)."""
@@ -149,8 +147,8 @@ class Roles:
 
 
 # -- the common frame ------------------------------------------------------------------------
-class _BusService(Service):
-    """Subscriptions feeding one ordered worker thread, plus model hot swap."""
+class ModelService(Service):
+    """A service that uses the trained model, swapped for a newer one without a restart."""
 
     uses_model: bool = True
 
@@ -159,41 +157,12 @@ class _BusService(Service):
         super().__init__(session, **kwargs)
         self.model: ShopkeeperModel | None = model
         self.model_version = model_version_of(model)
-        self._inbox: queue.Queue[tuple[Callable[[str, Any], None], str, Any]] = queue.Queue(
-            INBOX_SIZE)
         self._announcements = itertools.count()
         self._applied = -1
         self._swap_lock = threading.Lock()
         self._loaders: list[threading.Thread] = []
-        self._publishers: dict[str, SamplePublisher] = {}
-        self._pending = 0
-        self._pending_lock = threading.Lock()
-
-    # -- wiring ------------------------------------------------------------------------------
-    def _subscribe(self, key_expr: str, handler: Callable[[str, Any], None]) -> None:
-        def enqueue(key: str, sample: Any) -> None:
-            with self._pending_lock:
-                self._pending += 1
-            try:
-                self._inbox.put_nowait((handler, key, sample))
-            except queue.Full:
-                with self._pending_lock:
-                    self._pending -= 1
-                self.counters.incr("dropped")
-
-        self.subscribers.append(
-            subscribe_samples(self.session, key_expr, enqueue, counters=self.counters))
-
-    def _publisher(self, domain: str, kind: str, entity: str | int) -> SamplePublisher:
-        key = keys.key(domain, kind, entity, site=self.site)
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self._publishers[key] = SamplePublisher(
-                self.session, key, keys.KINDS[(domain, kind)], source=self.instance)
-        return pub
 
     def setup(self) -> None:
-        self.start_worker(self._loop)
         if self.uses_model:
             self.subscribers.append(subscribe_samples(
                 self.session, keys.kind_expr("learning", "model", site=self.site),
@@ -201,52 +170,21 @@ class _BusService(Service):
         self.subscribe()
 
     def subscribe(self) -> None:
-        """Declare the service's own subscriptions (with :meth:`_subscribe`)."""
+        """Declare the service's own inputs (with :meth:`~netrobot.service.Service.follow`)."""
 
     def _follow_tracks(self) -> None:
         """Tracks into ``self._on_track``, and who is who (a phone's association) into
         ``self.roles``: the services that reason about people need both."""
-        self._subscribe(self._track_expr(self.track_kind), self._on_track)
-        self._subscribe(keys.kind_expr("speech", "association", site=self.site),
-                        self._on_role)
+        self.follow(self._track_expr(self.track_kind), self._on_track)
+        self.follow(keys.kind_expr("speech", "association", site=self.site), self._on_role)
 
     def _on_role(self, key: str, sample: Any) -> None:
-        if self._expect(sample, SpeakerAssociation):
+        if self.expect(sample, SpeakerAssociation):
             self.roles.see_association(sample)
 
     def teardown(self) -> None:
         for loader in self._loaders:
             loader.join(timeout=5)
-        for pub in self._publishers.values():
-            pub.undeclare()
-
-    @property
-    def idle(self) -> bool:
-        """Nothing received is still waiting or being processed (for tests and tools)."""
-        with self._pending_lock:
-            return self._pending == 0
-
-    def _loop(self) -> None:
-        while not self.stopping:
-            try:
-                handler, key, sample = self._inbox.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            try:
-                handler(key, sample)
-            except Exception:
-                self.counters.incr("errors")
-                log.exception("%s failed on %s", self.instance, key)
-            finally:
-                with self._pending_lock:
-                    self._pending -= 1
-
-    def _expect(self, sample: Any, kind: type) -> bool:
-        """Whether ``sample`` is a ``kind``; counts ``invalid.wrong_schema`` if not."""
-        if isinstance(sample, kind):
-            return True
-        self.counters.incr("invalid.wrong_schema")
-        return False
 
     # -- hot swap ----------------------------------------------------------------------------
     def _on_announcement(self, key: str, sample: Any) -> None:
@@ -305,7 +243,7 @@ class _BusService(Service):
         return keys.kind_expr(track_kind, "track", site=self.site)
 
     def _good_track(self, sample: Any) -> bool:
-        if not self._expect(sample, PersonTrack):
+        if not self.expect(sample, PersonTrack):
             return False
         if not _finite(sample.x, sample.y, sample.vx, sample.vy, sample.motion_angle_rad,
                        sample.facing_angle_rad):
@@ -332,7 +270,7 @@ class _Segmenting:
     open_start_ns: int = 0
 
 
-class SegmentationService(_BusService):
+class SegmentationService(ModelService):
     """Tracks in, walking/stopped segment ``start`` and ``end`` events out, per track.
 
     A stop's events carry ``stop_location`` (the model's name for the place, by the track's
@@ -411,7 +349,7 @@ class SegmentationService(_BusService):
     def _put(self, tid: int, state: _Segmenting, seg: Segment, event: str, stamp_ns: int,
              x: float, y: float, end_ns: int | None) -> None:
         stop = _label(self.stops, state.role, x, y) if seg.motion == "stopped" else None
-        self._publisher("behaviour", "segment", tid).put(MotionSegment(
+        self.publish("behaviour", "segment", tid, MotionSegment(
             stamp_ns=stamp_ns, frame_id="world", source=self.instance, seq=0,
             segment_id=state.open_id or f"{tid}.{state.number}", track_id=tid,
             role=state.role, motion=seg.motion, event=event,  # type: ignore[arg-type]
@@ -460,14 +398,14 @@ def _nearest(candidates: list[_Seen], near: _Seen | None) -> _Seen | None:
     return min(candidates, key=lambda c: math.hypot(c.x - near.x, c.y - near.y))
 
 
-class FormationService(_BusService):
+class FormationService(ModelService):
     """Tracks in; the formation of the customer and the shopkeeper (or robot) out, whenever
     the held formation changes (``behaviour/formation/shop``).
 
     The pair is picked as offline: the shopkeeper side (role ``shopkeeper`` or ``robot``)
     present now, and of the customers present the one nearest it. Products come from the
-    scenario (the model's, unless ``products`` are given); face-to-face targets are named by
-    the model's stop locations.
+    site (``site=`` a :class:`~netrobot.shop.site.Site`, unless ``products`` are given);
+    face-to-face targets are named by the model's stop locations.
     """
 
     name = "formation"
@@ -476,16 +414,14 @@ class FormationService(_BusService):
     def __init__(self, session: zenoh.Session, model: ShopkeeperModel | None = None, *,
                  track_kind: str = "perception",
                  products: dict[str, tuple[float, float]] | None = None,
-                 scenario: str | None = None, config: FormationConfig | None = None,
-                 **kwargs: Any) -> None:
+                 config: FormationConfig | None = None, **kwargs: Any) -> None:
         super().__init__(session, model, **kwargs)
         self.track_kind = track_kind
         if products is None:
-            from netrobot.learning.stops import scenario_products
-            from netrobot.sim.scenario import load_scenario
-
-            name = scenario or (model.scenario if model is not None else None)
-            products = scenario_products(load_scenario(name or "camera-shop"))
+            if self.site_description is None:
+                raise ConfigError("FormationService needs the site (its products), not only "
+                                  f"the site's name {self.site!r}")
+            products = self.site_description.product_positions()
         self.products = products
         self.classifier = FormationClassifier(products, config, locate=self._locate)
         self.roles = Roles()
@@ -531,7 +467,7 @@ class FormationService(_BusService):
                 target = Location(name=state.target, x=x, y=y)
             else:
                 target = location_of(self.stops, "shopkeeper", state.target)
-        self._publisher("behaviour", "formation", self.formation_id).put(FormationState(
+        self.publish("behaviour", "formation", self.formation_id, FormationState(
             stamp_ns=now, frame_id="world", source=self.instance, seq=0,
             formation_id=self.formation_id,
             kind=KIND_OF_LABEL.get(state.kind, "waiting"),  # type: ignore[arg-type]
@@ -551,7 +487,7 @@ def location_of(stops: StopLocations | None, role: str, name: str) -> Location |
 
 
 # -- speech clusters -------------------------------------------------------------------------
-class UtteranceClusterService(_BusService):
+class UtteranceClusterService(ModelService):
     """Shopkeeper utterances in, their speech cluster (and its typical utterance) out.
 
     A shopkeeper is an utterance's ``speaker_role``, or, when that is unknown, the role of
@@ -566,17 +502,17 @@ class UtteranceClusterService(_BusService):
         self._roles: dict[int, str] = {}
 
     def subscribe(self) -> None:
-        self._subscribe(keys.kind_expr("speech", "utterance", site=self.site),
+        self.follow(keys.kind_expr("speech", "utterance", site=self.site),
                         self._on_utterance)
-        self._subscribe(keys.kind_expr("speech", "association", site=self.site),
+        self.follow(keys.kind_expr("speech", "association", site=self.site),
                         self._on_association)
 
     def _on_association(self, key: str, sample: Any) -> None:
-        if self._expect(sample, SpeakerAssociation) and sample.track_id is not None:
+        if self.expect(sample, SpeakerAssociation) and sample.track_id is not None:
             self._roles[sample.track_id] = sample.speaker_role
 
     def _on_utterance(self, key: str, utt: Any) -> None:
-        if not self._expect(utt, AsrUtterance):
+        if not self.expect(utt, AsrUtterance):
             return
         role = utt.speaker_role
         if role == "unknown" and utt.track_id is not None:
@@ -592,7 +528,7 @@ class UtteranceClusterService(_BusService):
         label = int(clusterer.predict([utt.text])[0])
         junk = bool(clusterer.junk_mask([label])[0])
         typical = clusterer.typical_utterance(label) or ""
-        self._publisher("speech", "cluster", utt.device_id).put(UtteranceClusterAssignment(
+        self.publish("speech", "cluster", utt.device_id, UtteranceClusterAssignment(
             stamp_ns=utt.stamp_ns, frame_id="world", source=self.instance, seq=0,
             utterance_id=utt.utterance_id, cluster_id=label, typical_utterance=typical,
             is_junk=junk, model_version=model_version_of(model) or "unversioned"))
@@ -648,7 +584,7 @@ def destination(stops: StopLocations | None, role: str, x: float, y: float, vx: 
     return best
 
 
-class BehaviourService(_BusService):
+class BehaviourService(ModelService):
     """The robot's decision loop: every customer action -> the model's next robot action.
 
     State kept from the bus: the latest pose of every track, who is walking and where they
@@ -684,10 +620,10 @@ class BehaviourService(_BusService):
     def subscribe(self) -> None:
         site = self.site
         self._follow_tracks()
-        self._subscribe(keys.kind_expr("behaviour", "segment", site=site), self._on_segment)
-        self._subscribe(keys.kind_expr("behaviour", "formation", site=site),
+        self.follow(keys.kind_expr("behaviour", "segment", site=site), self._on_segment)
+        self.follow(keys.kind_expr("behaviour", "formation", site=site),
                         self._on_formation)
-        self._subscribe(keys.kind_expr("speech", "utterance", site=site), self._on_utterance)
+        self.follow(keys.kind_expr("speech", "utterance", site=site), self._on_utterance)
 
     # -- state -------------------------------------------------------------------------------
     def _robot_side(self, tid: int) -> bool:
@@ -727,14 +663,14 @@ class BehaviourService(_BusService):
         return inter
 
     def _on_formation(self, key: str, sample: Any) -> None:
-        if not self._expect(sample, FormationState):
+        if not self.expect(sample, FormationState):
             return
         label = KIND_OF_TRUTH.get(sample.kind, NONE)
         target = sample.target.name.upper() if sample.target is not None else NONE
         self._formation = Formation(label, target if label != NONE else NONE)
 
     def _on_segment(self, key: str, seg: Any) -> None:
-        if not self._expect(seg, MotionSegment):
+        if not self.expect(seg, MotionSegment):
             return
         if not _finite(seg.x, seg.y):
             self.counters.incr("invalid.non_finite")
@@ -763,7 +699,7 @@ class BehaviourService(_BusService):
             self._act(seg.track_id, seg.stamp_ns, "motion_start", from_=origin, to=to)
 
     def _on_utterance(self, key: str, utt: Any) -> None:
-        if not self._expect(utt, AsrUtterance):
+        if not self.expect(utt, AsrUtterance):
             return
         role = utt.speaker_role
         if role == "unknown" and utt.track_id is not None:
@@ -825,7 +761,7 @@ class BehaviourService(_BusService):
             customer_speech=text)
         self._actions += 1
         action_id = f"{self.instance}-{self._actions}"
-        self._publisher("behaviour", "customer_action", tid).put(CustomerAction(
+        self.publish("behaviour", "customer_action", tid, CustomerAction(
             stamp_ns=stamp_ns, frame_id="world", source=self.instance, seq=0,
             action_id=action_id, interaction_id=inter.interaction_id, customer_track_id=tid,
             trigger=trigger,  # type: ignore[arg-type]
@@ -843,7 +779,7 @@ class BehaviourService(_BusService):
         cluster = (None if prediction.speech_cluster == NONE
                    else _int_or_none(prediction.speech_cluster))
         confidence = prediction.confidence
-        self._publisher("behaviour", "action", self.robot_id).put(RobotAction(
+        self.publish("behaviour", "action", self.robot_id, RobotAction(
             stamp_ns=stamp_ns, frame_id="world", source=self.instance, seq=0,
             action_id=f"{action_id}-reply", robot_id=self.robot_id,
             target_formation=KIND_OF_LABEL.get(prediction.formation,  # type: ignore[arg-type]

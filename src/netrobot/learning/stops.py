@@ -34,21 +34,9 @@ from sklearn.cluster import KMeans
 from sklearn.metrics import silhouette_score
 
 from netrobot.learning.rows import NONE
-from netrobot.sim.scenario import Scenario
 
 MIDDLE = "MIDDLE"
 CONFIG_VERSION = 1
-
-
-def scenario_objects(scenario: Scenario) -> dict[str, tuple[float, float]]:
-    """Known objects of a shop to name clusters after: its named places (door, the service
-    counter spot, each product's viewpoint), upper-case as in the dataset."""
-    return {name.upper(): (p.x, p.y) for name, p in scenario.places.items()}
-
-
-def scenario_products(scenario: Scenario) -> dict[str, tuple[float, float]]:
-    """Where each product physically is (its display table), upper-case."""
-    return {d.product.upper(): (d.table.x, d.table.y) for d in scenario.displays}
 
 
 def name_clusters(
@@ -190,6 +178,14 @@ class StopLocations:
     def labels(self, role: str, xy: np.ndarray | Sequence[Sequence[float]]) -> list[str]:
         names = self.names_[role]
         return [names[i] for i in self.predict(role, xy)]
+
+    def centres_by_name(self, role: str = "shopkeeper") -> dict[str, tuple[float, float]]:
+        """``{name: (x, y)}`` of a role's stop locations (the robot's named places); empty
+        for a role never seen stopping."""
+        if role not in self.centres_:
+            return {}
+        return {name: (float(x), float(y)) for name, (x, y)
+                in zip(self.names_[role], self.centres_[role].tolist(), strict=True)}
 
     # -- persistence -------------------------------------------------------------------------
     def to_config(self) -> dict[str, Any]:

@@ -1,6 +1,6 @@
 """Per-sensor person detection in ceiling depth frames (a pure core: no bus, no files).
 
-Pipeline for one frame (uint16 millimetres, 0 = no reading, as :mod:`netrobot.sim.depth`
+Pipeline for one frame (uint16 millimetres, 0 = no reading, as the simulator's depth renderer
 renders and a Kinect delivers), all on a ``stride``-subsampled image for speed (about 2 ms a
 512 x 424 frame on one core):
 
@@ -43,7 +43,7 @@ renders and a Kinect delivers), all on a ``stride``-subsampled image for speed (
    floor of ``position_sigma_m`` squared.
 
 Input contract: a ``(camera.height, camera.width)`` array, ``uint16`` millimetres or ``float32``
-/ ``float64`` metres (what :meth:`~netrobot.sim.depth.DepthRenderer.render_clean` returns).
+/ ``float64`` metres (what the simulator's clean renderer returns).
 Anything else (another dtype or shape, NaN or infinity, negative depths, or mostly readings
 beyond the sensor's range: wrong units or garbage) raises :class:`~netrobot.errors.SampleError`
 with reason ``"schema"``, for the service to count. A frame without a single reading (a covered
@@ -61,7 +61,7 @@ from numpy.typing import NDArray
 
 from netrobot.errors import SampleError
 from netrobot.perception.types import Detection
-from netrobot.sim.camera import CameraModel
+from netrobot.shop.camera import CameraModel
 
 U16 = NDArray[np.uint16]
 F32 = NDArray[np.float32]

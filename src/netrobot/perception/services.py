@@ -1,24 +1,22 @@
 """Bus wiring of the perception cores: one detector per ceiling sensor, one tracker per site.
 
-Heavy work never runs in a Zenoh callback: the callback only hands the newest frame to a
-worker thread through a one-slot mailbox (a newer frame replaces an unprocessed one, and the
-replaced frame is counted as ``dropped``), so a slow detector sheds load instead of queueing
-latency. Bad frames are counted by reason and never stop the service.
+A detector follows only its sensor's newest depth frame
+(:meth:`~netrobot.service.Service.follow_latest`: a newer frame replaces an unprocessed one,
+counted ``dropped``), so a slow detector sheds load instead of queueing latency. Bad frames
+are counted by reason and never stop the service.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Callable
-from typing import Generic, TypeVar
 
 import msgspec
 import numpy as np
 import zenoh
 
 from netrobot import codec, keys
-from netrobot.bus.pubsub import RawSample, SamplePublisher, to_raw
+from netrobot.bus.pubsub import RawSample, to_raw
 from netrobot.errors import SampleError
 from netrobot.messages import PersonDetection, PersonDetections, PersonTrack, RobotState
 from netrobot.perception.types import Detection, TrackEstimate
@@ -27,66 +25,6 @@ from netrobot.service import Service
 log = logging.getLogger(__name__)
 PUBLISH_PERIOD_NS = 30_000_000
 """Tracks are published at most once per 30 ms each (sensor rate), state changes at once."""
-T = TypeVar("T")
-
-
-class Mailbox(Generic[T]):
-    """One slot: ``put`` replaces what is there (returns True when it replaced something)."""
-
-    def __init__(self) -> None:
-        self._item: T | None = None
-        self._cond = threading.Condition()
-
-    def put(self, item: T) -> bool:
-        with self._cond:
-            replaced = self._item is not None
-            self._item = item
-            self._cond.notify()
-            return replaced
-
-    def take(self, timeout: float) -> T | None:
-        with self._cond:
-            if self._item is None:
-                self._cond.wait(timeout)
-            item, self._item = self._item, None
-            return item
-
-
-class _Worker(Service):
-    """A service whose samples are processed on one worker thread, newest first."""
-
-    def __init__(self, session: zenoh.Session, **kwargs: object) -> None:
-        super().__init__(session, **kwargs)  # type: ignore[arg-type]
-        self._mailbox: Mailbox[RawSample] = Mailbox()
-
-    def _listen(self, key_expr: str, callback: Callable[[zenoh.Sample], None] | None = None
-                ) -> None:
-        self.subscribers.append(self.session.declare_subscriber(key_expr,
-                                                                callback or self._enqueue))
-
-    def _enqueue(self, sample: zenoh.Sample) -> None:
-        if self._mailbox.put(to_raw(sample)):
-            self.counters.incr("dropped")
-
-    def setup(self) -> None:
-        self.start_worker(self._loop)
-
-    def _loop(self) -> None:
-        while not self.stopping:
-            raw = self._mailbox.take(timeout=0.2)
-            if raw is None:
-                continue
-            try:
-                self.process(raw)
-            except SampleError as exc:
-                self.counters.incr(f"invalid.{exc.reason}")
-                log.warning("%s: %s", self.instance, exc)
-            except Exception:
-                self.counters.incr("errors")
-                log.exception("%s failed on %s", self.instance, raw.key)
-
-    def process(self, raw: RawSample) -> None:
-        raise NotImplementedError
 
 
 def detection_message(sensor_id: str, stamp_ns: int, detections: list[Detection]
@@ -104,28 +42,27 @@ def detections_of(message: PersonDetections) -> list[Detection]:
             for d in message.detections]
 
 
-class DetectorService(_Worker):
+class DetectorService(Service):
     """Depth frames of one sensor in, person detections of that sensor out."""
 
     name = "detector"
+    express = True
 
     def __init__(self, session: zenoh.Session, detector, *, sensor_id: str,
                  **kwargs: object) -> None:
-        super().__init__(session, **kwargs)
+        super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.detector = detector
         self.sensor_id = sensor_id
-        self._out = SamplePublisher(
-            session, keys.key("perception", "detections", sensor_id, site=self.site),
-            PersonDetections.schema_name, source=self.instance, express=True)
 
     def setup(self) -> None:
-        super().setup()
-        self._listen(keys.key("perception", "depth", self.sensor_id, site=self.site))
+        self.follow_latest(keys.key("perception", "depth", self.sensor_id, site=self.site),
+                           self.process)
 
     def process(self, raw: RawSample) -> None:
         header, pixels = codec.decode_depth(raw.wire, key=raw.key)
         found = self.detector.detect(np.asarray(pixels), header.stamp_ns)
-        self._out.put(detection_message(self.sensor_id, header.stamp_ns, found))
+        self.publish("perception", "detections", self.sensor_id,
+                     detection_message(self.sensor_id, header.stamp_ns, found))
         self.counters.incr("frames")
 
 
@@ -151,12 +88,12 @@ class TrackerService(Service):
     """
 
     name = "tracker"
+    express = True
 
     def __init__(self, session: zenoh.Session, tracker, **kwargs: object) -> None:
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.tracker = tracker
         self._lock = threading.Lock()
-        self._publishers: dict[int, SamplePublisher] = {}
         self._poses: dict[str, tuple[float, float]] = {}
         self._last_sent: dict[int, tuple[int, str]] = {}  # id -> (stamp_ns, state) last sent
         self._decoder = msgspec.json.Decoder(PersonDetections)
@@ -199,16 +136,9 @@ class TrackerService(Service):
                         and track.stamp_ns - last_stamp < PUBLISH_PERIOD_NS):
                     continue
                 self._last_sent[track.track_id] = (track.stamp_ns, track.state)
-                self._publisher(track.track_id).put(track_message(track, self.instance))
+                self.publish("perception", "track", track.track_id,
+                             track_message(track, self.instance))
             alive = {t.track_id for t in tracks}
             for gone in self._last_sent.keys() - alive:
                 del self._last_sent[gone]
         self.counters.incr("updates")
-
-    def _publisher(self, track_id: int) -> SamplePublisher:
-        pub = self._publishers.get(track_id)
-        if pub is None:
-            pub = self._publishers[track_id] = SamplePublisher(
-                self.session, keys.key("perception", "track", track_id, site=self.site),
-                PersonTrack.schema_name, source=self.instance, express=True)
-        return pub

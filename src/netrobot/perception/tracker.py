@@ -90,6 +90,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
+from netrobot.geometry import wrap_angle
 from netrobot.perception.types import Detection, TrackEstimate, TrackState
 
 F64 = NDArray[np.float64]
@@ -108,11 +109,6 @@ class TrackedPerson(TrackEstimate):
     speed_mps: float = 0.0
     motion_angle_rad: float = 0.0
     """``atan2(vy, vx)`` while moving; the last such value (or the facing) when standing."""
-
-
-def wrap(angle: float) -> float:
-    """An angle in [-pi, pi)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def _inv2(m: F64) -> tuple[F64, F64]:
@@ -554,11 +550,12 @@ class Tracker:
             ref = previous
         else:
             return  # standing and never resolved: front and back look the same
-        cand = axis if abs(wrap(axis - ref)) <= math.pi / 2 else wrap(axis + math.pi)
+        cand = axis if abs(wrap_angle(axis - ref)) <= math.pi / 2 else wrap_angle(axis + math.pi)
         if math.isnan(previous):
             self.facing_[row] = cand
         else:
-            self.facing_[row] = wrap(previous + self.facing_alpha * wrap(cand - previous))
+            turn = wrap_angle(cand - previous)
+            self.facing_[row] = wrap_angle(previous + self.facing_alpha * turn)
 
     def _near_seen(self, points: F64) -> NDArray[np.bool_]:
         """Which points lie within ``min_separation_m`` of a seen (not lost) track."""

@@ -24,21 +24,23 @@ import threading
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import zenoh
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.geometry import XY, Pose
 from netrobot.messages import CustomerAction, PersonTrack, RobotAction, RobotState
 from netrobot.robot.motion import MotionLimits, MotionState, Navigator, Obstacle
-from netrobot.robot.proxemics import Pose, ShopGeometry, action_display, target_pose
+from netrobot.robot.proxemics import ShopGeometry, action_display, target_pose
 from netrobot.robot.speech import Speaker
 from netrobot.service import Service
-from netrobot.sim.navigation import FloorGrid
+from netrobot.shop.navigation import FloorGrid
+from netrobot.shop.site import Site
 
 log = logging.getLogger(__name__)
 
-ROBOT_RADIUS_M = 0.25
 SELF_TRACK_M = 0.3
 """An unlabelled track this close to the robot's pose is the robot itself."""
 
@@ -64,12 +66,12 @@ class RobotController:
 
     def __init__(self, geometry: ShopGeometry, grid: FloorGrid, *, robot_id: str = "robot",
                  start: Pose | None = None, speaker: Speaker | None = None,
-                 limits: MotionLimits | None = None, robot_radius: float = ROBOT_RADIUS_M,
+                 limits: MotionLimits | None = None, robot_radius: float = 0.25,
                  horizon_s: float = 1.5) -> None:
         self.geometry = geometry
         self.grid = grid
         self.robot_id = robot_id
-        start = start or geometry.place(geometry.waiting) or (1.0, 1.0, 0.0)
+        start = start or geometry.place(geometry.waiting) or Pose(1.0, 1.0, 0.0)
         self.nav = Navigator(grid, MotionState(*start), limits or MotionLimits(),
                              robot_radius=robot_radius)
         self.speaker = speaker or Speaker(espeak=False)
@@ -80,14 +82,13 @@ class RobotController:
         self.target: Pose | None = None
 
     @classmethod
-    def from_scenario(cls, scenario, *, stop_centres: Mapping[str, tuple[float, float]]
-                      | None = None, robot_radius: float = ROBOT_RADIUS_M,
-                      **kwargs) -> RobotController:
+    def from_site(cls, site: Site, *, stop_centres: Mapping[str, XY] | None = None,
+                  **kwargs: Any) -> RobotController:
         """A controller for a shop: its geometry, its floor grid grown by the robot's
-        radius, starting at the waiting spot."""
-        return cls(ShopGeometry.from_scenario(scenario, stop_centres),
-                   FloorGrid.from_scenario(scenario, clearance=robot_radius),
-                   robot_radius=robot_radius, **kwargs)
+        radius (the site's), starting at the robot's home."""
+        radius = site.robot.radius_m
+        return cls(ShopGeometry.from_site(site, stop_centres),
+                   FloorGrid.from_site(site, clearance=radius), robot_radius=radius, **kwargs)
 
     @property
     def pose(self) -> Pose:

@@ -2,7 +2,7 @@
 dynamic-window controller that keeps clear of tracked people.
 
 * **Global planner**: A* plus string-pulling on the shop's :class:`FloorGrid` (grown by the
-  robot's radius), via :func:`netrobot.sim.navigation.plan_path`. People standing on the
+  robot's radius), via :func:`netrobot.shop.navigation.plan_path`. People standing on the
   way are cut out of the grid (discs of :attr:`Navigator.person_block_m`) when the path
   passes near them, so the robot plans around a customer rather than pushing at them.
 * **Local controller**: a dynamic window approach (Fox, Burgard & Thrun 1997) for a unicycle.
@@ -36,10 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from netrobot.robot.proxemics import Pose, wrap
-from netrobot.sim.navigation import FloorGrid, plan_path
-
-XY = tuple[float, float]
+from netrobot.geometry import XY, Pose, wrap_angle
+from netrobot.shop.navigation import FloorGrid, plan_path
 
 
 @dataclass(frozen=True)
@@ -89,7 +87,7 @@ class MotionState:
 
     @property
     def pose(self) -> Pose:
-        return self.x, self.y, self.theta
+        return Pose(self.x, self.y, self.theta)
 
     @property
     def moving(self) -> bool:
@@ -293,7 +291,7 @@ class Navigator:
         gx, gy, gth = self.goal
         dist = math.hypot(gx - s.x, gy - s.y)
         if dist < self.goal_tolerance_m or (s.arrived and dist < 2 * self.goal_tolerance_m):
-            err = wrap(gth - s.theta)
+            err = wrap_angle(gth - s.theta)
             if abs(err) < self.angle_tolerance_rad and abs(s.w) < 0.3:
                 return self._integrate(dt, *self._brake(dt, w_to=0.0), arrived=True,
                                        blocked=False)
@@ -313,7 +311,7 @@ class Navigator:
         in_the_way = any(_segment_distance((p.x, p.y), (s.x, s.y), (gx, gy))
                          < self.robot_radius + p.radius + 0.1 for p in people)
         if dist < self.final_m and not in_the_way:  # turn, then go straight in
-            err = wrap(math.atan2(gy - s.y, gx - s.x) - s.theta)
+            err = wrap_angle(math.atan2(gy - s.y, gx - s.x) - s.theta)
             v_cap = min(v_pref, dist / max(dt, 1e-3)) if abs(err) < 0.35 else 0.0
             v, w = self._turn_towards(dt, err, v_cap=v_cap)
             return self._integrate(dt, v, w, arrived=False, blocked=False)
@@ -324,7 +322,7 @@ class Navigator:
             clear = all(_segment_distance((p.x, p.y), (s.x, s.y), corner)
                         >= self.robot_radius + p.radius + 0.1 for p in people)
             if clear and self.grid.line_free((s.x, s.y), corner):
-                err = wrap(math.atan2(corner[1] - s.y, corner[0] - s.x) - s.theta)
+                err = wrap_angle(math.atan2(corner[1] - s.y, corner[0] - s.x) - s.theta)
                 v_cap = min(v_pref, 0.3) if abs(err) < 0.35 else 0.0
                 v, w = self._turn_towards(dt, err, v_cap=v_cap)
                 if math.hypot(corner[0] - s.x, corner[1] - s.y) < 0.1:
@@ -364,7 +362,7 @@ class Navigator:
         mid = s.theta + w * dt / 2
         s.x += v * math.cos(mid) * dt
         s.y += v * math.sin(mid) * dt
-        s.theta = wrap(s.theta + w * dt)
+        s.theta = wrap_angle(s.theta + w * dt)
         s.v, s.w, s.arrived, s.blocked = v, w, arrived, blocked
         return s
 

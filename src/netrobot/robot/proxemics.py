@@ -26,11 +26,9 @@ import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from netrobot.geometry import XY, Pose, bearing, wrap_angle
 from netrobot.messages import Location, PersonTrack, RobotAction
-
-Pose = tuple[float, float, float]
-"""(x, y, theta) in the world frame, metres and radians."""
-XY = tuple[float, float]
+from netrobot.shop.site import Site
 
 PRESENT_SIDE_M = 0.75
 """How far beside the customer's viewpoint the presenter stands (as the simulator)."""
@@ -48,14 +46,6 @@ WALKING_MPS = 0.2
 CROWDED_M = 0.6
 
 
-def wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
-def bearing(frm: XY, to: XY) -> float:
-    return math.atan2(to[1] - frm[1], to[0] - frm[0])
-
-
 @dataclass(frozen=True)
 class DisplaySpot:
     """A product display: where the customer looks from and where the product is."""
@@ -70,7 +60,7 @@ class ShopGeometry:
     """What proxemics needs of a shop: displays, named places, the waiting spot.
 
     Names are matched case-insensitively and without a ``_<n>`` suffix, so the learned names
-    (``SONY``, ``SERVICE_COUNTER``, ``SONY_2``) resolve to the scenario's (``sony``, ...).
+    (``SONY``, ``SERVICE_COUNTER``, ``SONY_2``) resolve to the site's (``sony``, ...).
     """
 
     displays: dict[str, DisplaySpot]
@@ -82,17 +72,17 @@ class ShopGeometry:
     learned: dict[str, XY] = field(default_factory=dict)
 
     @classmethod
-    def from_scenario(cls, scenario, stop_centres: Mapping[str, XY] | None = None
-                      ) -> ShopGeometry:
-        """From a :class:`~netrobot.sim.scenario.Scenario`; ``stop_centres`` are the learned
-        shopkeeper stop locations (``StopLocations.centres_['shopkeeper']`` by name)."""
+    def from_site(cls, site: Site, stop_centres: Mapping[str, XY] | None = None
+                  ) -> ShopGeometry:
+        """From the site description; ``stop_centres`` are the learned shopkeeper stop
+        locations (``StopLocations.centres_['shopkeeper']`` by name)."""
         displays = {d.product.lower(): DisplaySpot(d.product, (d.viewpoint.x, d.viewpoint.y),
                                                    (d.table.x, d.table.y))
-                    for d in scenario.displays}
-        places = {name.lower(): (p.x, p.y, math.radians(p.facing_deg))
-                  for name, p in scenario.places.items()}
-        room = scenario.room
-        return cls(displays, places, room.shopkeeper_home.name.lower(),
+                    for d in site.displays}
+        places = {name.lower(): Pose(p.x, p.y, math.radians(p.facing_deg))
+                  for name, p in site.places.items()}
+        room = site.room
+        return cls(displays, places, site.robot_home.name.lower(),
                    (room.width / 2, room.depth / 2),
                    {k.lower(): (float(v[0]), float(v[1]))
                     for k, v in (stop_centres or {}).items()})
@@ -110,8 +100,8 @@ class ShopGeometry:
         return min(self.displays.values(), key=lambda d: math.dist(d.viewpoint, xy))
 
     def place(self, name: str | None) -> Pose | None:
-        """A named place's pose: a learned stop centre (facing as the scenario place of that
-        name, else towards the room centre), else the scenario place."""
+        """A named place's pose: a learned stop centre (facing as the site's place of that
+        name, else towards the room centre), else the site's place."""
         if not name:
             return None
         raw, key = name.strip().lower(), self._key(name)
@@ -120,7 +110,7 @@ class ShopGeometry:
                 x, y = self.learned[n]
                 facing = self.places[key][2] if key in self.places else bearing(
                     (x, y), self.room_centre)
-                return x, y, facing
+                return Pose(x, y, facing)
         return self.places.get(key)
 
 
@@ -140,7 +130,7 @@ def project_customer(track: PersonTrack | None, horizon_s: float = HORIZON_S,
         d_proj = math.dist(ahead, vp)
         heading_there = False
         if speed >= WALKING_MPS:
-            off = abs(wrap(bearing(here, vp) - math.atan2(track.vy, track.vx)))
+            off = abs(wrap_angle(bearing(here, vp) - math.atan2(track.vy, track.vx)))
             heading_there = off <= HEADING_CONE_RAD
         if d_proj <= SNAP_M or heading_there:
             score = d_proj if not heading_there else min(d_proj, math.dist(here, vp))
@@ -200,7 +190,7 @@ def present_object_pose(display: DisplaySpot, customer: XY | None, robot: XY, *,
         heading = bearing((x, y), customer)
     elif customer is None:
         heading = bearing((x, y), display.viewpoint)
-    return x, y, heading
+    return Pose(x, y, heading)
 
 
 def face_to_face_pose(customer: XY, robot: XY, *, customer_facing: float | None = None,
@@ -214,19 +204,20 @@ def face_to_face_pose(customer: XY, robot: XY, *, customer_facing: float | None 
         toward = base + k * math.radians(20)
         (x, y), heading = face_to_face_spot_at(customer, toward, distance_m=distance_m)
         if is_free is None or is_free(x, y):
-            return x, y, heading
+            return Pose(x, y, heading)
     (x, y), heading = face_to_face_spot_at(customer, base, distance_m=distance_m)
-    return x, y, heading
+    return Pose(x, y, heading)
 
 
 def waiting_pose(geometry: ShopGeometry, location: Location | None) -> Pose:
     """The waiting spot: the action's named location when it resolves (learned centre or
-    scenario place), its coordinates when it does not, else the shop's waiting spot."""
+    site's place), its coordinates when it does not, else the shop's waiting spot."""
     if location is not None:
         known = geometry.place(location.name)
         if known is not None:
             return known
-        return location.x, location.y, bearing((location.x, location.y), geometry.room_centre)
+        return Pose(location.x, location.y,
+                    bearing((location.x, location.y), geometry.room_centre))
     spot = geometry.place(geometry.waiting)
     assert spot is not None, f"waiting spot {geometry.waiting!r} is not a place"
     return spot

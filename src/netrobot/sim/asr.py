@@ -184,7 +184,7 @@ def dialogue_vocabulary(scenario: Scenario) -> list[str]:
     for intent in d.intents:
         texts.extend(intent.paraphrases)
         templates.extend(intent.answers)
-    for product in scenario.products:
+    for product in scenario.site.products:
         fields = {"brand": product.brand, "model": product.model, **product.attributes}
         texts.extend(t.format_map(fields) for t in templates)
     seen: dict[str, str] = {}

@@ -76,7 +76,7 @@ def simulate_to_mcap(
     """Simulate and record; tracks at ``rate_hz`` (default 10 Hz, 30 Hz with depth)."""
     rate_hz = rate_hz or (30.0 if depth else 10.0)
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
-    encoder = FrameEncoder(scenario, site=scenario.site, depth=depth, seed=seed)
+    encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed)
     sequencer = Sequencer()
     result = BatchResult([], interactions, 0.0, 0)
     metadata = {
@@ -88,7 +88,7 @@ def simulate_to_mcap(
         "simulator": f"netrobot {__version__}",
     }
     bar = tqdm(total=interactions, unit="interaction", disable=not progress, desc="simulating")
-    with RecordingWriter(output, site=scenario.site, metadata=metadata) as writer:
+    with RecordingWriter(output, site=scenario.site.name, metadata=metadata) as writer:
         last_t = 0.0
         for frame in frames:
             last_t = frame.t_s

@@ -16,8 +16,9 @@ from typing import Literal
 
 import numpy as np
 
+from netrobot.shop.site import Display
 from netrobot.sim.people import Person, draw
-from netrobot.sim.scenario import Display, Scenario
+from netrobot.sim.scenario import Scenario
 from netrobot.sim.world import Script, Simulation
 
 Style = Literal["proactive", "passive"]
@@ -31,7 +32,7 @@ def _pick(rng: np.random.Generator, options: list[str]) -> str:
 
 
 def _fill(template: str, scenario: Scenario, product: str) -> str:
-    p = scenario.product(product)
+    p = scenario.site.product(product)
     return template.format(brand=p.brand, model=p.model, **p.attributes)
 
 
@@ -70,7 +71,7 @@ def _arrived(*people: Person) -> Callable[[], bool]:
 
 def _door_clear(sim: Simulation, radius: float = 0.8) -> Callable[[], bool]:
     """Nobody in the doorway: people come in one after another, not inside each other."""
-    door = sim.scenario.places[sim.scenario.room.door.name]
+    door = sim.scenario.site.places[sim.scenario.site.room.door.name]
     return lambda: all(math.dist((p.x, p.y), (door.x, door.y)) >= radius
                        for p in sim.people.values())
 
@@ -96,7 +97,7 @@ def _go_present(sim: Simulation, shopkeeper: Person, customer: Person, display: 
 
 
 def _go_home(sim: Simulation, shopkeeper: Person, customer: Person) -> Script:
-    home = sim.scenario.room.shopkeeper_home
+    home = sim.scenario.site.room.shopkeeper_home
     sim.walk(shopkeeper, home.name)
     yield _arrived(shopkeeper)
     if customer.present:
@@ -110,8 +111,8 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
     yield _door_clear(sim)
     sim.interaction_id = f"i{sim.seed}-{number}"
     sim.interaction_style = style
-    customer = sim.spawn("customer", scenario.room.door.name)
-    displays = list(scenario.displays)
+    customer = sim.spawn("customer", scenario.site.room.door.name)
+    displays = list(scenario.site.displays)
     visits = [displays[i] for i in rng.permutation(len(displays))]
     visits = visits[: max(1, round(draw(b.products_per_visit, rng)))]
     engaged = declined = greeted = False
@@ -170,7 +171,7 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
             yield from _turn(sim, shopkeeper, answer, f"answer:{intent.id}", product)
             yield float(rng.uniform(0.3, 2.0))
         if rng.random() < b.p_wander:
-            other = _pick(rng, [d.product for d in scenario.displays if d.product != product])
+            other = _pick(rng, [d.product for d in scenario.site.displays if d.product != product])
             sim.walk(customer, other, xy=free_spot_near(sim, other, customer))
             sim.set_formation("waiting", None, customer, shopkeeper)  # left the formation
             yield _arrived(customer)
@@ -183,7 +184,7 @@ def face_to_face_spot(
 ) -> tuple[tuple[float, float], float]:
     """Where a customer stands to talk to the shopkeeper at their spot: Hall's personal
     distance (about 1 m) towards the room, facing them."""
-    home = sim.scenario.room.shopkeeper_home
+    home = sim.scenario.site.room.shopkeeper_home
     toward = math.radians(home.facing_deg)
     x, y = home.x + FACE_TO_FACE_M * math.cos(toward), home.y + FACE_TO_FACE_M * math.sin(toward)
     x, y = sim.grid.nearest_free(x, y)
@@ -192,7 +193,7 @@ def face_to_face_spot(
 
 def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool) -> Script:
     rng, dialogue = sim.rng, sim.scenario.dialogue
-    home = sim.scenario.room.shopkeeper_home
+    home = sim.scenario.site.room.shopkeeper_home
     if engaged and rng.random() < 0.35:  # thanks the shopkeeper face to face at the counter
         spot, facing = face_to_face_spot(sim, customer, shopkeeper)
         sim.walk(customer, home.name, xy=spot, facing=facing)
@@ -204,12 +205,12 @@ def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool)
     elif engaged and rng.random() < sim.scenario.behaviour.p_customer_farewell:
         yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
         yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
-    door = sim.scenario.room.door
+    door = sim.scenario.site.room.door
     sim.walk(customer, door.name, xy=free_spot_near(sim, door.name, customer),
              facing=math.radians(door.facing_deg) + math.pi)
     sim.set_formation("waiting", None, customer, shopkeeper)
-    if shopkeeper.place != sim.scenario.room.shopkeeper_home.name:
-        sim.walk(shopkeeper, sim.scenario.room.shopkeeper_home.name)
+    if shopkeeper.place != sim.scenario.site.room.shopkeeper_home.name:
+        sim.walk(shopkeeper, sim.scenario.site.room.shopkeeper_home.name)
     yield _arrived(customer)
     sim.remove(customer)
     yield _arrived(shopkeeper)
@@ -222,7 +223,7 @@ def shop_day(
 ) -> Script:
     """A shopkeeper at the counter and ``interactions`` customer visits, one after another;
     each visit draws the shopkeeper's style unless ``style`` fixes it."""
-    shopkeeper = sim.spawn("shopkeeper", sim.scenario.room.shopkeeper_home.name)
+    shopkeeper = sim.spawn("shopkeeper", sim.scenario.site.room.shopkeeper_home.name)
     for number in range(interactions):
         chosen: Style = style or (
             "proactive" if sim.rng.random() < sim.scenario.behaviour.proactive_share else "passive"
@@ -235,7 +236,7 @@ def free_spot_near(sim: Simulation, place: str, person: Person, *,
                    spacing: float = 0.6) -> tuple[float, float]:
     """A spot at ``place`` at least ``spacing`` from where everyone else stands or heads,
     so a crowd at one display stands side by side, not inside each other."""
-    spot = sim.scenario.places[place]
+    spot = sim.scenario.site.places[place]
     taken = [_bound_for(p) for p in sim.people.values() if p.id != person.id]
     facing = math.radians(spot.facing_deg)
     side = (-math.sin(facing), math.cos(facing))
@@ -255,14 +256,14 @@ def free_spot_near(sim: Simulation, place: str, person: Person, *,
 def browser(sim: Simulation, visits: int = 2) -> Script:
     """A customer who looks at products and leaves without talking (crowds for tracking)."""
     yield _door_clear(sim)
-    customer = sim.spawn("customer", sim.scenario.room.door.name)
-    names = [d.product for d in sim.scenario.displays]
+    customer = sim.spawn("customer", sim.scenario.site.room.door.name)
+    names = [d.product for d in sim.scenario.site.displays]
     for _ in range(visits):
         place = _pick(sim.rng, names)
         sim.walk(customer, place, xy=free_spot_near(sim, place, customer))
         yield _arrived(customer)
         yield draw(sim.scenario.behaviour.browse_s, sim.rng)
-    door = sim.scenario.room.door.name
+    door = sim.scenario.site.room.door.name
     sim.walk(customer, door, xy=free_spot_near(sim, door, customer))
     yield _arrived(customer)
     sim.remove(customer)

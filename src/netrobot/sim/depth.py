@@ -4,7 +4,7 @@ The scene is a floor at z = 0, the scenario's static boxes (counter, display tab
 optionally the room's walls, and people (head, torso and legs ellipsoids) or robots (upright
 cylinders). Depth is the Kinect depth, the distance along the optical axis; ``0`` means "no
 reading". Images are what a real downward camera records (at yaw 0, columns along world +x and
-rows along world -y): :mod:`netrobot.sim.camera` states the convention and its formulas.
+rows along world -y): :mod:`netrobot.shop.camera` states the convention and its formulas.
 
 Speed is the design constraint (4 sensors x 30 fps on one core), so the static scene and its
 noise are rendered once at construction into a bank of noisy frames; each :meth:`render`
@@ -21,8 +21,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from netrobot.sim.camera import CameraModel
-from netrobot.sim.scenario import Scenario, Sensor
+from netrobot.shop.camera import CameraModel
+from netrobot.shop.site import Sensor, Site
 
 F32 = NDArray[np.float32]
 
@@ -237,13 +237,13 @@ def _union(regions: Sequence[Region], cam: CameraModel, pad: int) -> Region:
     return slice(r0, r1), slice(c0, c1)
 
 
-def _static_boxes(scenario: Scenario, walls: bool) -> list[tuple[float, ...]]:
+def _static_boxes(site: Site, walls: bool) -> list[tuple[float, ...]]:
     """(x0, x1, y0, y1, z0, z1) of every static solid: obstacles and, optionally, walls."""
     boxes = [(b.x - b.width / 2, b.x + b.width / 2, b.y - b.depth / 2, b.y + b.depth / 2,
-              0.0, b.height) for b in scenario.obstacles]
+              0.0, b.height) for b in site.obstacles]
     if walls:
-        w, d, h, t = (scenario.room.width, scenario.room.depth, scenario.room.wall_height,
-                      WALL_THICKNESS_M)
+        room = site.room
+        w, d, h, t = room.width, room.depth, room.wall_height, WALL_THICKNESS_M
         boxes += [(-t, 0.0, -t, d + t, 0.0, h), (w, w + t, -t, d + t, 0.0, h),
                   (-t, w + t, -t, 0.0, 0.0, h), (-t, w + t, d, d + t, 0.0, h)]
     return boxes
@@ -321,10 +321,10 @@ class DepthRenderer:
     Not thread-safe (it draws into one work buffer): use one renderer per thread.
     """
 
-    def __init__(self, scenario: Scenario, sensor: Sensor | str, *, seed: int,
+    def __init__(self, site: Site, sensor: Sensor | str, *, seed: int,
                  noise: DepthNoise = DepthNoise(), walls: bool = True) -> None:
         if isinstance(sensor, str):
-            sensor = next(s for s in scenario.sensors if s.id == sensor)
+            sensor = site.sensor(sensor)
         self.sensor = sensor
         self.camera = CameraModel.from_sensor(sensor)
         self.noise = noise
@@ -332,7 +332,7 @@ class DepthRenderer:
         v, u = np.mgrid[0:self.camera.height, 0:self.camera.width]
         rx, ry = self.camera.ray_slopes(u, v)
         self._rx, self._ry = rx.astype(np.float32), ry.astype(np.float32)
-        self._background = static_depth(self.camera, _static_boxes(scenario, walls)
+        self._background = static_depth(self.camera, _static_boxes(site, walls)
                                         ).astype(np.float32)
         self._background.flags.writeable = False
         self._work = self._background.copy()  # background + people; restored after a frame

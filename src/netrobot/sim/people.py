@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from netrobot.geometry import wrap_angle
 from netrobot.messages import Role
-from netrobot.sim.navigation import FloorGrid, plan_path
+from netrobot.shop.navigation import FloorGrid, plan_path
 from netrobot.sim.scenario import Behaviour, Distribution
 
 WAYPOINT_REACHED_M = 0.15
@@ -46,10 +47,6 @@ class Neighbour:
 def draw(dist: Distribution, rng: np.random.Generator) -> float:
     """One value of a clipped normal distribution."""
     return float(np.clip(rng.normal(dist.mean, dist.sd), dist.low, dist.high))
-
-
-def wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass
@@ -297,9 +294,9 @@ class Person:
             target = self.facing_goal
         else:
             return
-        delta = wrap(target - self.heading)
+        delta = wrap_angle(target - self.heading)
         limit = TURN_RATE_RAD_S * dt
-        self.heading = wrap(self.heading + max(-limit, min(limit, delta)))
+        self.heading = wrap_angle(self.heading + max(-limit, min(limit, delta)))
 
     def _sway(self, dt: float, sigma: float, rng: np.random.Generator) -> None:
         # Ornstein-Uhlenbeck: stationary std = sigma, correlation time SWAY_TAU_S; fades

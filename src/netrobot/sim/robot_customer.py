@@ -63,7 +63,7 @@ def add_robot(sim: Simulation, robot_id: str = "robot-1", place: str | None = No
     """Put the robot's body into ``sim`` (at ``pose``, else at ``place``, else the
     shopkeeper's home); no enter event: the robot belongs to the shop."""
     if pose is None:
-        spot = sim.scenario.places[place or sim.scenario.room.shopkeeper_home.name]
+        spot = sim.scenario.site.places[place or sim.scenario.site.room.shopkeeper_home.name]
         pose = (spot.x, spot.y, math.radians(spot.facing_deg))
     pid = sim._next_id
     sim._next_id += 1
@@ -117,7 +117,7 @@ def random_plan(scenario: Scenario, rng: np.random.Generator) -> CustomerPlan:
     """A visit as :func:`~netrobot.sim.behaviour.interaction` draws one: some products in a
     random order, a few questions each, sometimes declining help at the first product."""
     b = scenario.behaviour
-    displays = [d.product for d in scenario.displays]
+    displays = [d.product for d in scenario.site.displays]
     order = [displays[i] for i in rng.permutation(len(displays))]
     order = order[: max(1, round(draw(b.products_per_visit, rng)))]
     intents = [i.id for i in scenario.dialogue.intents]
@@ -178,7 +178,7 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
     yield _door_clear(sim)
     sim.interaction_id = f"r{sim.seed}-{number}"
     sim.interaction_style = "proactive"  # the robot, whatever it learned
-    customer = sim.spawn("customer", scenario.room.door.name)
+    customer = sim.spawn("customer", scenario.site.room.door.name)
     customer.robot_plan = plan  # type: ignore[attr-defined]
     engaged = False
     for visit in plan.visits:
@@ -213,7 +213,7 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
     if plan.farewell and engaged:
         yield from _ask(sim, customer, hearing, _pick(rng, dialogue.customer_farewells),
                         "farewell", None, log, reply_timeout_s / 2)
-    door = scenario.room.door
+    door = scenario.site.room.door
     sim.walk(customer, door.name, xy=free_spot_near(sim, door.name, customer),
              facing=math.radians(door.facing_deg) + math.pi)
     yield lambda: not customer.walking

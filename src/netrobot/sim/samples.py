@@ -61,8 +61,8 @@ class FrameEncoder:
     def __post_init__(self) -> None:
         if self.depth:
             self._renderers = [
-                DepthRenderer(self.scenario, sensor, seed=self.seed + i)
-                for i, sensor in enumerate(self.scenario.sensors)
+                DepthRenderer(self.scenario.site, sensor, seed=self.seed + i)
+                for i, sensor in enumerate(self.scenario.site.sensors)
             ]
 
     def ns(self, t_s: float) -> int:
@@ -141,7 +141,7 @@ class FrameEncoder:
         f = frame.formation
         target = None
         if f.target is not None:
-            place = self.scenario.places[f.target]
+            place = self.scenario.site.places[f.target]
             target = Location(name=f.target, x=place.x, y=place.y)
         return FormationState(
             **header,

@@ -1,135 +1,29 @@
-"""Scenario files: a shop described as data (YAML), validated with errors that name the field.
+"""Scenarios: a site plus simulated people, as data (YAML), validated with errors that name
+the field.
 
-Coordinates are metres in the shop's world frame: x along the room's width, y along its depth,
-z up from the floor, angles in degrees in the file (radians in code), counter-clockwise from +x.
+A scenario names the site it simulates (:mod:`netrobot.shop.site`: the room, products,
+sensors) and adds what only a simulation has: how customers and shopkeepers behave
+(:class:`Behaviour`), what they say (:class:`Dialogue`) and how the speech recogniser errs
+(:class:`Asr`). Production code reads sites, never scenarios.
 """
 
 from __future__ import annotations
 
-import functools
 import importlib.resources
 import math
 import string
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
 
 import msgspec
-import msgspec.yaml
 
 from netrobot.errors import ConfigError
+from netrobot.shop.site import Site, check_site, load_site
 from netrobot.yamlfile import read_yaml
 
 
 class _Spec(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
     pass
-
-
-class Box(_Spec, kw_only=True):
-    """An axis-aligned static solid on the floor (counter, display table, shelf)."""
-
-    name: str
-    x: float
-    y: float
-    width: float
-    depth: float
-    height: float
-
-    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
-        return (
-            abs(x - self.x) <= self.width / 2 + margin
-            and abs(y - self.y) <= self.depth / 2 + margin
-        )
-
-
-class Place(_Spec, kw_only=True):
-    """A named spot people stop at; ``facing_deg`` is how a person there usually faces."""
-
-    name: str
-    x: float
-    y: float
-    facing_deg: float = 0.0
-
-
-class Display(_Spec, kw_only=True):
-    """A product display: the table it stands on and the spot a customer looks at it from."""
-
-    product: str
-    table: Box
-    viewpoint: Place
-
-
-class Product(_Spec, kw_only=True):
-    id: str
-    brand: str
-    model: str
-    attributes: dict[str, str]
-
-
-class Room(_Spec, kw_only=True):
-    width: float
-    depth: float
-    wall_height: float = 2.7
-    door: Place
-    counter: Box
-    shopkeeper_home: Place
-    obstacles: list[Box] = []
-
-
-SensorModel = Literal["kinect_v1", "kinect_v2"]
-SENSOR_DEFAULTS: dict[str, dict[str, float]] = {
-    # width, height, horizontal and vertical field of view (degrees), range (m)
-    "kinect_v1": {
-        "width": 640,
-        "height": 480,
-        "hfov": 57.0,
-        "vfov": 43.0,
-        "min_m": 0.8,
-        "max_m": 4.0,
-    },
-    "kinect_v2": {
-        "width": 512,
-        "height": 424,
-        "hfov": 70.6,
-        "vfov": 60.0,
-        "min_m": 0.5,
-        "max_m": 4.5,
-    },
-}
-
-
-class Sensor(_Spec, kw_only=True):
-    """A ceiling depth camera looking straight down, rotated ``yaw_deg`` about the vertical."""
-
-    id: str
-    model: SensorModel = "kinect_v2"
-    x: float
-    y: float
-    height_m: float = 3.0
-    yaw_deg: float = 0.0
-    fx: float | None = None
-    fy: float | None = None
-
-    @property
-    def width(self) -> int:
-        return int(SENSOR_DEFAULTS[self.model]["width"])
-
-    @property
-    def height(self) -> int:
-        return int(SENSOR_DEFAULTS[self.model]["height"])
-
-    @property
-    def focal(self) -> tuple[float, float]:
-        """(fx, fy) in pixels, from the model's field of view unless given."""
-        d = SENSOR_DEFAULTS[self.model]
-        fx = self.fx or (d["width"] / 2) / math.tan(math.radians(d["hfov"]) / 2)
-        fy = self.fy or (d["height"] / 2) / math.tan(math.radians(d["vfov"]) / 2)
-        return fx, fy
-
-    @property
-    def range_m(self) -> tuple[float, float]:
-        d = SENSOR_DEFAULTS[self.model]
-        return d["min_m"], d["max_m"]
 
 
 class Distribution(_Spec, kw_only=True):
@@ -197,34 +91,27 @@ class Asr(_Spec, kw_only=True):
     nonsense: float = 0.17
 
 
-class Scenario(_Spec, kw_only=True):
+class ScenarioFile(_Spec, kw_only=True):
+    """A scenario as written: the site it simulates is a shipped site's name, a path
+    relative to the scenario file, or the site itself inline."""
+
     name: str
     description: str = ""
-    site: str = "shop1"
-    room: Room
-    displays: list[Display]
-    products: list[Product]
-    sensors: list[Sensor]
+    site: str | Site
     behaviour: Behaviour = Behaviour()
     dialogue: Dialogue
     asr: Asr = Asr()
 
-    @property
-    def places(self) -> dict[str, Place]:
-        """Every named stop place: door, counter (shopkeeper's home) and product viewpoints."""
-        out = {
-            self.room.door.name: self.room.door,
-            self.room.shopkeeper_home.name: self.room.shopkeeper_home,
-        }
-        out.update({d.product: d.viewpoint for d in self.displays})
-        return out
 
-    @property
-    def obstacles(self) -> list[Box]:
-        return [self.room.counter, *self.room.obstacles, *(d.table for d in self.displays)]
+class Scenario(_Spec, kw_only=True):
+    """A site plus simulated people: how they behave, what they say, how the recogniser errs."""
 
-    def product(self, product_id: str) -> Product:
-        return next(p for p in self.products if p.id == product_id)
+    name: str
+    description: str = ""
+    site: Site
+    behaviour: Behaviour = Behaviour()
+    dialogue: Dialogue
+    asr: Asr = Asr()
 
     def intent(self, intent_id: str) -> Intent:
         return next(i for i in self.dialogue.intents if i.id == intent_id)
@@ -235,8 +122,13 @@ class Scenario(_Spec, kw_only=True):
         attribute = self.intent(intent_id).attribute
         if attribute is None:
             raise ValueError(f"intent {intent_id!r} does not ask about one attribute")
-        value = self.product(product_id).attributes[attribute]
+        value = self.site.product(product_id).attributes[attribute]
         return value.lower() in text.lower()
+
+    def in_site(self, site: Site) -> Scenario:
+        """The same people and dialogue in another site (its layout, products, sensors);
+        checked, since the answers must fill from that site's products."""
+        return check(msgspec.structs.replace(self, site=site), f"scenario {self.name!r}")
 
     def narrowed(self, intents: Sequence[str], *, perfect_asr: bool = True) -> Scenario:
         """The same shop whose customers ask only these intents, optionally heard perfectly:
@@ -260,30 +152,6 @@ def check(scenario: Scenario, origin: str = "scenario") -> Scenario:
     def fail(where: str, what: str) -> None:
         raise ConfigError(f"{origin}: {where}: {what}")
 
-    room = scenario.room
-    product_ids = [p.id for p in scenario.products]
-    if len(set(product_ids)) != len(product_ids):
-        fail("products", "product ids must be unique")
-    for i, display in enumerate(scenario.displays):
-        if display.product not in product_ids:
-            fail(f"displays[{i}].product", f"{display.product!r} is not a product id {product_ids}")
-    for where, place in [
-        ("room.door", room.door),
-        ("room.shopkeeper_home", room.shopkeeper_home),
-        *((f"displays[{i}].viewpoint", d.viewpoint) for i, d in enumerate(scenario.displays)),
-    ]:
-        if not (0 <= place.x <= room.width and 0 <= place.y <= room.depth):
-            fail(
-                where, f"({place.x}, {place.y}) lies outside the {room.width} x {room.depth} m room"
-            )
-        for box in scenario.obstacles:
-            if box.contains(place.x, place.y, margin=0.15):
-                fail(where, f"({place.x}, {place.y}) is inside or touching {box.name!r}")
-    if not scenario.sensors:
-        fail("sensors", "at least one ceiling sensor is needed")
-    for i, sensor in enumerate(scenario.sensors):
-        if not (1.5 <= sensor.height_m <= room.wall_height + 0.5):
-            fail(f"sensors[{i}].height_m", f"{sensor.height_m} m is not a ceiling height")
     asr = scenario.asr
     if not math.isclose(asr.correct + asr.minor + asr.nonsense, 1.0, abs_tol=1e-6):
         fail("asr", "correct + minor + nonsense must sum to 1")
@@ -299,14 +167,14 @@ def check(scenario: Scenario, origin: str = "scenario") -> Scenario:
         if not intent.paraphrases or not intent.answers:
             fail(f"dialogue.intents[{i}] ({intent.id})", "needs paraphrases and answers")
         for template in intent.answers:
-            for product in scenario.products:
+            for product in scenario.site.products:
                 known = {"brand", "model", *product.attributes}
                 missing = _template_fields(template) - known
                 if missing:
                     fail(
                         f"dialogue.intents[{i}] ({intent.id})",
                         f"answer {template!r} uses {sorted(missing)} which product "
-                        f"{product.id!r} does not define",
+                        f"{product.id!r} of site {scenario.site.name!r} does not define",
                     )
     return scenario
 
@@ -323,12 +191,25 @@ def builtin_scenarios() -> list[str]:
     return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
 
 
-@functools.lru_cache(maxsize=16)
+def _site_of(spec: ScenarioFile, path: Path) -> Site:
+    if isinstance(spec.site, Site):
+        return check_site(spec.site, f"{path}: site")
+    relative = path.parent / spec.site
+    try:
+        return load_site(relative if relative.is_file() else spec.site)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: site: {exc}") from None
+
+
 def load_scenario(name_or_path: str | Path = "camera-shop") -> Scenario:
-    """Load a shipped scenario by name (``camera-shop``) or any YAML file by path."""
+    """Load a shipped scenario by name (``camera-shop``) or any YAML file by path, with the
+    site it names."""
     path = Path(name_or_path)
     if not path.suffix:
         path = scenario_dir() / f"{name_or_path}.yaml"
         if not path.is_file():
             raise ConfigError(f"no scenario named {name_or_path!r}; shipped: {builtin_scenarios()}")
-    return check(read_yaml(path, Scenario, "scenario"), str(path))
+    spec = read_yaml(path, ScenarioFile, "scenario")
+    fields = {f: getattr(spec, f) for f in spec.__struct_fields__}
+    fields["site"] = _site_of(spec, path)
+    return check(Scenario(**fields), str(path))

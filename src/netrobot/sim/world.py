@@ -17,8 +17,8 @@ import numpy as np
 
 from netrobot.errors import SimulationError
 from netrobot.messages import FormationKind, Role
+from netrobot.shop.navigation import FloorGrid
 from netrobot.sim.asr import AsrErrorModel, Recognition, dialogue_vocabulary
-from netrobot.sim.navigation import FloorGrid
 from netrobot.sim.people import Neighbour, Person, draw
 from netrobot.sim.scenario import Scenario
 
@@ -114,7 +114,7 @@ class Simulation:
     def __post_init__(self) -> None:
         root = np.random.default_rng(self.seed)
         self.rng, self.asr_rng = root.spawn(2)
-        self.grid = FloorGrid.from_scenario(self.scenario)
+        self.grid = FloorGrid.from_site(self.scenario.site)
         self.asr = AsrErrorModel(self.scenario.asr, dialogue_vocabulary(self.scenario))
         self._scripts: list[_Running] = []
         self._events: list[TruthEvent] = []
@@ -124,7 +124,7 @@ class Simulation:
 
     # -- people ------------------------------------------------------------------------------
     def spawn(self, role: Role, place: str) -> Person:
-        spot = self.scenario.places[place]
+        spot = self.scenario.site.places[place]
         person = Person.draw(self._next_id, role, spot.x, spot.y, self.scenario.behaviour, self.rng)
         person.heading = math.radians(spot.facing_deg)
         person.place = place
@@ -150,7 +150,7 @@ class Simulation:
         facing: float | None = None,
     ) -> None:
         """Walk to a named place (or a spot ``xy`` that belongs to it)."""
-        spot = self.scenario.places[place]
+        spot = self.scenario.site.places[place]
         goal = xy if xy is not None else (spot.x, spot.y)
         origin, was_walking = person.place, person.walking
         person.walk_to(

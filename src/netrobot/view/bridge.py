@@ -3,7 +3,7 @@ foxglove-sdk WebSocket server.
 
 Topics (all in frame ``world``):
 
-* ``/netrobot/scene/static``: the scenario's room, furniture, places and sensors and a model's
+* ``/netrobot/scene/static``: the site's room, furniture, places and sensors and a model's
   learned stop locations (re-sent whenever a client subscribes, and every few seconds);
 * ``/netrobot/scene/people``: person tracks, coloured by role, with id, robot agent and the
   stop location of their current stop; ``/netrobot/scene/truth``: simulator ground truth;
@@ -42,7 +42,7 @@ from netrobot.messages import (
     RobotState,
 )
 from netrobot.service import Service
-from netrobot.sim.scenario import Scenario
+from netrobot.shop.site import Site
 from netrobot.view import scene
 
 log = logging.getLogger(__name__)
@@ -78,9 +78,10 @@ class _Listener:
 class FoxgloveBridge(Service):
     """Serves a site's people, robot, formations, depth, utterances and actions to Foxglove.
 
-    ``port=0`` picks a free port (read :attr:`port` after :meth:`start`). ``scenario`` draws
-    the shop; ``stops`` (``{role: [(name, x, y)]}``, see
-    :func:`netrobot.view.scene.load_stop_locations`) draws learned stop locations.
+    ``port=0`` picks a free port (read :attr:`port` after :meth:`start`). Given the site
+    itself (``site=`` a :class:`~netrobot.shop.site.Site`), it draws the shop; ``stops``
+    (``{role: [(name, x, y)]}``, see :func:`netrobot.view.scene.load_stop_locations`) draws
+    learned stop locations.
     """
 
     name = "view"
@@ -89,10 +90,9 @@ class FoxgloveBridge(Service):
         self,
         session: zenoh.Session,
         *,
-        site: str = keys.DEFAULT_SITE,
+        site: str | Site = keys.DEFAULT_SITE,
         host: str = "127.0.0.1",
         port: int = 8765,
-        scenario: Scenario | None = None,
         stops: scene.StopLocationsByRole | None = None,
         depth_hz: float = 5.0,
         static_period_s: float = 5.0,
@@ -103,7 +103,6 @@ class FoxgloveBridge(Service):
         super().__init__(session, site=site, instance=instance, health_period_s=health_period_s)
         self.host = host
         self.requested_port = port
-        self.scenario = scenario
         self.stops = stops
         self.depth_period_ns = int(1e9 / depth_hz) if depth_hz > 0 else 0
         self.static_period_s = static_period_s
@@ -187,10 +186,10 @@ class FoxgloveBridge(Service):
 
     # -- the static scene ------------------------------------------------------------------
     def publish_static(self) -> None:
-        if self.scenario is None and not self.stops:
+        if self.site_description is None and not self.stops:
             return
         now = time.time_ns()
-        self._channels[STATIC_TOPIC].log(scene.static_scene(self.scenario, self.stops, now),
+        self._channels[STATIC_TOPIC].log(scene.static_scene(self.site_description, self.stops, now),
                                          log_time=now)
         self.counters.incr("static_scenes")
 

@@ -51,7 +51,7 @@ from netrobot.messages import (
     RobotAction,
     RobotState,
 )
-from netrobot.sim.scenario import Box, Scenario
+from netrobot.shop.site import Box, Site
 
 FRAME = "world"
 RGBA = tuple[float, float, float, float]
@@ -300,13 +300,13 @@ def box_entity(box: Box, stamp_ns: int, *, prefix: str = "furniture") -> SceneEn
     )
 
 
-def scenario_entities(scenario: Scenario, stamp_ns: int) -> list[SceneEntity]:
+def site_entities(site: Site, stamp_ns: int) -> list[SceneEntity]:
     """The room's floor, its furniture (counter, obstacles, display tables) as cubes, its named
     places as labelled discs and its ceiling sensors as small cubes."""
-    room = scenario.room
+    room = site.room
     entities = [SceneEntity(
         timestamp=timestamp(stamp_ns), frame_id=FRAME, id="room/floor", frame_locked=True,
-        metadata=_metadata(scenario=scenario.name),
+        metadata=_metadata(site=site.name),
         cubes=[CubePrimitive(pose=pose(room.width / 2, room.depth / 2, -0.01),
                              size=Vector3(x=room.width, y=room.depth, z=0.02),
                              color=color(FLOOR_COLOR))],
@@ -317,8 +317,8 @@ def scenario_entities(scenario: Scenario, stamp_ns: int) -> list[SceneEntity]:
                     for x, y in ((0, 0), (room.width, 0), (room.width, room.depth),
                                  (0, room.depth))])],
     )]
-    entities += [box_entity(box, stamp_ns) for box in scenario.obstacles]
-    for name, place in scenario.places.items():
+    entities += [box_entity(box, stamp_ns) for box in site.obstacles]
+    for name, place in site.places.items():
         entities.append(SceneEntity(
             timestamp=timestamp(stamp_ns), frame_id=FRAME, id=f"place/{name}", frame_locked=True,
             cylinders=[CylinderPrimitive(pose=pose(place.x, place.y, 0.005),
@@ -330,7 +330,7 @@ def scenario_entities(scenario: Scenario, stamp_ns: int) -> list[SceneEntity]:
                 color=color(PLACE_COLOR))],
             texts=[label(name, place.x, place.y, 0.1, size=10.0)],
         ))
-    for sensor in scenario.sensors:
+    for sensor in site.sensors:
         entities.append(SceneEntity(
             timestamp=timestamp(stamp_ns), frame_id=FRAME, id=f"sensor/{sensor.id}",
             frame_locked=True,
@@ -386,12 +386,12 @@ def stop_location_entities(stops: StopLocationsByRole, stamp_ns: int) -> list[Sc
     return entities
 
 
-def static_scene(scenario: Scenario | None, stops: StopLocationsByRole | None,
+def static_scene(site: Site | None, stops: StopLocationsByRole | None,
                  stamp_ns: int) -> SceneUpdate:
-    """Everything that does not move: the shop of a scenario and learned stop locations."""
+    """Everything that does not move: the site's shop and learned stop locations."""
     entities: list[SceneEntity] = []
-    if scenario is not None:
-        entities += scenario_entities(scenario, stamp_ns)
+    if site is not None:
+        entities += site_entities(site, stamp_ns)
     if stops:
         entities += stop_location_entities(stops, stamp_ns)
     return SceneUpdate(entities=entities)

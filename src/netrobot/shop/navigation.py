@@ -1,6 +1,7 @@
 """Paths around the shop's furniture: an occupancy grid, A*, and string-pulling smoothing.
 
-Shared by simulated people and (later) the robot's planner. Pure: no randomness, no I/O.
+Shared by simulated people and the robot's planner: the free floor is a fact of the shop.
+Pure: no randomness, no I/O.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from netrobot.sim.scenario import Scenario
+from netrobot.shop.site import Site
 
 _MOVES = [
     (1, 0, 1.0),
@@ -33,11 +34,11 @@ class FloorGrid:
     resolution: float
 
     @classmethod
-    def from_scenario(
-        cls, scenario: Scenario, *, clearance: float = 0.25, resolution: float = 0.05
+    def from_site(
+        cls, site: Site, *, clearance: float = 0.25, resolution: float = 0.05
     ) -> FloorGrid:
         """Obstacles and walls grown by ``clearance`` (a body radius) so paths keep off them."""
-        room = scenario.room
+        room = site.room
         ny, nx = round(room.depth / resolution), round(room.width / resolution)
         xs = (np.arange(nx) + 0.5) * resolution
         ys = (np.arange(ny) + 0.5) * resolution
@@ -48,7 +49,7 @@ class FloorGrid:
             & (gy > clearance)
             & (gy < room.depth - clearance)
         )
-        for box in scenario.obstacles:
+        for box in site.obstacles:
             free &= ~(
                 (np.abs(gx - box.x) <= box.width / 2 + clearance)
                 & (np.abs(gy - box.y) <= box.depth / 2 + clearance)

@@ -1,4 +1,5 @@
-"""Pinhole model of a ceiling depth camera looking straight down.
+"""Pinhole model of a ceiling depth camera looking straight down: a fact of the shop that
+the depth renderer and the detector both rely on.
 
 Units: metres for world coordinates and depth, pixels for image coordinates, radians for yaw.
 
@@ -44,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from netrobot.sim.scenario import Sensor
+from netrobot.shop.site import Sensor
 
 FloatArray = NDArray[np.float64]
 
