@@ -163,7 +163,8 @@ def test_router_config_listens_with_tls_users_and_acl(files):
     assert rules["robot-put"]["flows"] == ["ingress"]
     assert "put" in rules["robot-put"]["messages"]
     assert rules["robot-subscribe"]["key_exprs"] == [
-        "netrobot/camera-shop/behaviour/action/robot-1", "netrobot/camera-shop/behaviour/customer_action/**",
+        "netrobot/camera-shop/behaviour/action/robot-1",
+        "netrobot/camera-shop/behaviour/customer_action/**",
         "netrobot/camera-shop/perception/**", "netrobot/camera-shop/robot/**"]
     assert rules["system"]["key_exprs"] == ["netrobot/camera-shop/system/**"]
     assert {"liveliness_token", "liveliness_query", "put", "declare_subscriber"} <= set(

@@ -118,7 +118,6 @@ def test_kinect_without_freenect_is_a_clear_error():
 def test_export_atc_of_a_simulated_recording(tmp_path):
     from netrobot.perception.atc import read_atc_csv
     from netrobot.sim.batch import simulate_to_mcap
-
     from netrobot.sim.scenario import load_scenario
 
     result = simulate_to_mcap(load_scenario("camera-shop"), tmp_path / "s.mcap", interactions=1,
