@@ -492,6 +492,7 @@ def profile(args: argparse.Namespace) -> dict[str, Any]:
     from netrobot.learning.features import TrialHistory
     from netrobot.learning.model import ShopkeeperModel
     from netrobot.learning.services import BehaviourService
+    from netrobot.shop.site import load_site
 
     tmp = Path(tempfile.mkdtemp(prefix="netrobot-latency-"))
     try:
@@ -499,7 +500,8 @@ def profile(args: argparse.Namespace) -> dict[str, Any]:
         model = ShopkeeperModel.load(model_dir)
         customer_xy, shopkeeper_xy = shop_positions(model_dir)
         with local_peers(1, site=SITE) as (session,):
-            service = BehaviourService(session, model, robot_id=ROBOT, site=SITE)
+            service = BehaviourService(session, model, robot_id=ROBOT, site=SITE,
+                                       products=load_site().product_positions())
             shop = Shop(session, customer_xy, shopkeeper_xy)
             track_key = keys.key("perception", "track", 1, site=SITE)
             utt_key = keys.key("speech", "utterance", "phone-customer", site=SITE)

@@ -14,8 +14,8 @@ from netrobot.learning.episodes import (
     read_episode,
     rows_from_episode,
     rows_from_recording,
-    trials_of,
 )
+from netrobot.learning.evaluation import read_truth_events
 from netrobot.learning.rows import FORMATIONS, NONE, read_interactions_csv, write_interactions_csv
 from netrobot.learning.stops import StopLocations
 from netrobot.sim.batch import simulate_to_mcap
@@ -84,9 +84,12 @@ def day(tmp_path_factory):
 def test_rows_from_a_simulated_day(day, tmp_path):
     scenario, paths = day
     rows = rows_from_recording(paths, scenario.site)
-    episode = read_episode(paths)
-    interactions = {e.interaction_id.upper() for e in episode.events if e.interaction_id}
-    assert {r.trial for r in rows} == interactions
+    # a trial is a customer's visit, found from presence: one per simulated interaction
+    truth = read_truth_events(paths)
+    interactions = {e.interaction_id for e in truth if e.interaction_id}
+    customers = {e.track_id for e in truth if e.role == "customer" and e.event == "enter"}
+    trials = {r.trial for r in rows}
+    assert len(trials) == len(interactions) == len(customers)
     assert len(rows) >= 5 * len(interactions)
     label = re.compile(r"^[A-Z_0-9]+$")
     for r in rows:
@@ -95,10 +98,9 @@ def test_rows_from_a_simulated_day(day, tmp_path):
                       "shopkeeper_from", "shopkeeper_to", "shopkeeper_location",
                       "out_shopkeeper_location", "out_shopkeeper_from", "out_shopkeeper_to"):
             assert label.match(getattr(r, field)), (field, r)
-        assert r.shopkeeper_style in ("PROACTIVE", "PASSIVE")
         # a row is a customer motion or a customer utterance
         assert (r.customer_from != NONE) != (r.customer_speech != NONE)
-    for trial in interactions:
+    for trial in trials:
         mine = [r for r in rows if r.trial == trial]
         assert [r.index for r in mine] == list(range(len(mine)))
         assert [r.timestamp_s for r in mine] == sorted(r.timestamp_s for r in mine)
@@ -116,16 +118,8 @@ def test_rows_from_a_simulated_day(day, tmp_path):
         (r.trial, r.customer_speech, r.shopkeeper_speech) for r in rows]
 
 
-def test_given_stop_model_is_used_and_trials_fall_back_to_gaps(day):
+def test_a_given_stop_model_is_used(day):
     scenario, paths = day
     rows, model = rows_from_episode(read_episode(paths), scenario.site)
     reloaded = StopLocations.from_config(model.to_config())
     assert rows_from_recording(paths, scenario.site, stops=reloaded) == rows
-    episode = read_episode(paths)
-    n_interactions = len({e.interaction_id for e in episode.events if e.interaction_id})
-    episode.events = []  # a real recording has no truth events
-    assert len(trials_of(episode)) == n_interactions
-    gap_rows, _ = rows_from_episode(episode, scenario.site, stops=reloaded)
-    assert len({r.trial for r in gap_rows}) == n_interactions
-    assert all(r.shopkeeper_style == NONE for r in gap_rows)
-    assert abs(len(gap_rows) - len(rows)) <= 2

@@ -16,21 +16,19 @@ from netrobot import codec, keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.learning.episodes import read_episode, rows_from_episode
 from netrobot.learning.model import ShopkeeperModel
+from netrobot.learning.online import destination
 from netrobot.learning.segmentation import detect_events
 from netrobot.learning.services import (
     BehaviourService,
     FormationService,
     SegmentationService,
     UtteranceClusterService,
-    destination,
     model_version_of,
 )
 from netrobot.messages import (
     AsrUtterance,
     CustomerAction,
-    FormationState,
     ModelAnnouncement,
-    MotionSegment,
     PersonTrack,
     RobotAction,
     ServiceHealth,
@@ -43,6 +41,7 @@ from netrobot.sim.scenario import load_scenario
 
 SHOP = load_scenario("camera-shop")
 SITE = SHOP.site.name  # replayed keys keep the recording's site
+PRODUCTS = SHOP.site.product_positions()
 T0 = 1_800_000_000 * 10**9
 REPLAY_RATE = 25.0
 
@@ -111,9 +110,10 @@ def _all_services(session, model, site, **kwargs):
     return [
         SegmentationService(session, model, track_kind="truth", site=site, **kwargs),
         FormationService(session, model, track_kind="truth", site=site,
-                         products=SHOP.site.product_positions(), **kwargs),
+                         products=PRODUCTS, **kwargs),
         UtteranceClusterService(session, model, site=site, **kwargs),
-        BehaviourService(session, model, track_kind="truth", site=site, **kwargs),
+        BehaviourService(session, model, track_kind="truth", site=site, products=PRODUCTS,
+                         **kwargs),
     ]
 
 
@@ -220,6 +220,7 @@ def test_an_announced_model_is_swapped_in_without_a_restart(world, zenoh_peers, 
     seen = _collect(viewer, site, [("behaviour", "action"), ("behaviour", "customer_action"),
                                    ("speech", "cluster"), ("system", "health")])
     behaviour = BehaviourService(service_peer, world["a"], track_kind="truth", site=site,
+                                 products=PRODUCTS,
                                  health_period_s=0.1)
     clusters = UtteranceClusterService(service_peer, world["a"], site=site,
                                        health_period_s=0.1)
@@ -295,8 +296,7 @@ def test_malformed_samples_are_counted_and_the_services_go_on(world, zenoh_peers
         shop.wait()
         _await_subscribers(service_peer, site, ("behaviour", "action"))
         # every key the bad samples go to must be routed to the services first
-        _await_subscribers(test_peer, site, ("behaviour", "segment"), ("behaviour", "formation"),
-                           ("learning", "model"))
+        _await_subscribers(test_peer, site, ("learning", "model"))
         track_key = keys.key("truth", "track", 2, site=site)
         utt_key = keys.key("speech", "utterance", "phone-2", site=site)
         json_track = f"application/json;{PersonTrack.schema_name}"
@@ -319,10 +319,6 @@ def test_malformed_samples_are_counted_and_the_services_go_on(world, zenoh_peers
             (track_key, utterance.payload, utterance.encoding),  # another type on a track key
             (track_key, b"{}", "application/json;netrobot.Nothing"),  # unknown schema
             (utt_key, b"[1, 2]", f"application/json;{AsrUtterance.schema_name}"),
-            (keys.key("behaviour", "segment", 2, site=site), b"{}",
-             f"application/json;{MotionSegment.schema_name}"),
-            (keys.key("behaviour", "formation", "shop", site=site), b"null",
-             f"application/json;{FormationState.schema_name}"),
             (keys.key("learning", "model", "x", site=site), b"{}",
              f"application/json;{ModelAnnouncement.schema_name}"),
         ]
@@ -333,10 +329,10 @@ def test_malformed_samples_are_counted_and_the_services_go_on(world, zenoh_peers
             return sum(v for k, v in service.counters.snapshot().items()
                        if k.startswith("invalid."))
 
-        # segmentation and formation see the 6 bad tracks; behaviour those, the bad
-        # utterance, segment, formation; clusters the utterance; all the bad announcement
+        # segmentation and formation see the 6 bad tracks; behaviour those and the bad
+        # utterance; clusters the utterance; all the bad announcement
         wait_until(lambda: invalid(segmentation) == 7 and invalid(formation) == 7
-                   and invalid(behaviour) == 10 and invalid(clusters) == 2,
+                   and invalid(behaviour) == 8 and invalid(clusters) == 2,
                    what="bad samples counted")
         assert behaviour.counters["invalid.wrong_schema"] == 1
         shop.step(15)

@@ -10,6 +10,7 @@ import pytest
 from sklearn.metrics import adjusted_rand_score
 
 from netrobot.learning.episodes import read_episode, segment_tracks, stops_by_role
+from netrobot.learning.evaluation import read_truth_events
 from netrobot.learning.stops import MIDDLE, StopLocations, name_clusters
 from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.scenario import load_scenario
@@ -82,6 +83,7 @@ def simulated(tmp_path_factory):
     path = tmp_path_factory.mktemp("stops") / "day.mcap"
     result = simulate_to_mcap(scenario, path, interactions=20, seed=1, progress=False)
     episode = read_episode(result.paths)
+    episode.events = read_truth_events(result.paths)  # the simulator's places score the names
     segment_tracks(episode)
     return scenario, episode
 

@@ -91,17 +91,18 @@ def clusters(model_dir: Path, settings: SessionSettings) -> None:
 @tracks_option
 @click.option("--robot-id", default="robot-1", show_default=True,
               help="Robot whose actions are published (behaviour/action/<robot-id>).")
-@session_options()
-def behave(model_dir: Path, track_kind: str, robot_id: str, settings: SessionSettings) -> None:
-    """Customer actions in, the model's robot actions (behaviour/action/<robot>) out.
-
-    Needs the segments and formations services running on the same site."""
+@session_options(site_description=True)
+def behave(model_dir: Path, track_kind: str, robot_id: str, site: Site,
+           settings: SessionSettings) -> None:
+    """Tracks, speaker associations and utterances in; for every customer action, the
+    customer action (behaviour/customer_action/<track>) and the model's robot action
+    (behaviour/action/<robot>) out. The site's products define PRESENT_X."""
     from netrobot.learning.services import BehaviourService
 
     model = _load(model_dir)
     with open_session(settings) as session:
         _run(BehaviourService(session, model, robot_id=robot_id, track_kind=track_kind,
-                              site=settings.site))
+                              site=site))
 
 
 def announcement_of(model_dir: Path, uri: str | None = None):

@@ -3,18 +3,20 @@
 The predictor learns from pairs of (customer action, the shopkeeper's next action), so a
 recording is turned into exactly the rows of the real camera-shop dataset:
 
-1. Tracks (ground-truth ``truth/track`` or tracker ``perception/track``) and phone
-   utterances (``speech/utterance``) are read; the rest of the pipeline is pure
-   (:func:`rows_from_episode`).
-2. Every customer and shopkeeper track is segmented into walking and stopped
+1. Tracks (tracker ``perception/track``, or ground-truth ``truth/track`` for ablations),
+   speaker associations and phone utterances (``speech/*``) are read in recorded order; the
+   rest of the pipeline is pure (:func:`rows_from_episode`).
+2. Every track is segmented into walking and stopped
    (:mod:`~netrobot.learning.segmentation`); stops are clustered and named per role
    (:class:`~netrobot.learning.stops.StopLocations`, fitted on the same recordings unless a
    model is given).
-3. The formation of customer and shopkeeper is classified at every track time step
-   (:class:`~netrobot.learning.formations.FormationClassifier`).
-4. Actions are discretised: someone starts moving, or an utterance arrives from the speech
-   recogniser (its ``stamp_ns``, when the system learns of it).
-5. Pairing (the paper's Figure 4), decided as follows:
+3. **The inputs of every row come from the online builder**
+   (:class:`~netrobot.learning.online.OnlineRows`), fed the recorded samples in order, as the
+   behaviour service is fed the bus: customer actions (motion starts and utterances), their
+   interactions (trials: a customer's visit, from presence), formations, locations. Training
+   and serving share that code, so a model is trained on the rows it will be asked about.
+4. The response of each customer action (the outputs) is what the shopkeeper did next, which
+   only a recording knows:
 
    * A customer action's response is the first shopkeeper action after it, provided it comes
      before the customer's next action and inside the same trial. If the customer acts again
@@ -23,19 +25,16 @@ recording is turned into exactly the rows of the real camera-shop dataset:
      something the robot must learn too, and the real dataset has such rows.
    * A walk and an utterance of the shopkeeper where the second begins within ``merge_s``
      of the first being over (arrival; text received) and before the customer acts again
-     are one response: a robot action is locomotion to
-     a target state plus speech (Sec. IV), e.g. walking over to present the Sony and saying
-     "may I help you". Shopkeeper actions that answer no customer action (the rest of a
-     long monologue, a greeting before the customer did anything) make no row.
+     are one response: a robot action is locomotion to a target state plus speech (Sec.
+     IV), e.g. walking over to present the Sony and saying "may I help you". Shopkeeper
+     actions that answer no customer action (the rest of a long monologue, a greeting before
+     the customer did anything) make no row.
    * A shopkeeper action detected less than ``together_s`` before a customer action (the
      same frame or the next: they set off together, the customer a step slower in making
      way) counts as after it: that is the shopkeeper going along with the customer, not
      answering the customer's previous action.
 
-Trials are the simulator's interaction ids when ``truth/event`` samples are present,
-otherwise spans of customer presence separated by more than ``trial_gap_s`` (named
-``<recording>-<n>``); upper-case like every label, as the dataset reader reads them.
-``timestamp_s`` is seconds since the trial's first event (or first customer sample).
+``timestamp_s`` is seconds since the trial's start (the customer's first sample).
 """
 
 from __future__ import annotations
@@ -47,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import msgspec
 import numpy as np
 from tqdm import tqdm
 
@@ -56,18 +56,20 @@ from netrobot.learning.formations import (
     NO_FORMATION,
     WAITING,
     Formation,
-    FormationClassifier,
     FormationConfig,
     Pose,
 )
+from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
-from netrobot.messages import AsrUtterance, InteractionEvent, PersonTrack
+from netrobot.messages import AsrUtterance, PersonTrack, SpeakerAssociation
 from netrobot.recording.reader import read_messages
 from netrobot.shop.site import Site, load_site
 
 ROLES = ("customer", "shopkeeper")
+Observed = PersonTrack | AsrUtterance | SpeakerAssociation
+"""What the online builder reads, as recorded."""
 STALE_S = 0.5
 """A track's last sample is its position for this long; after that the person is absent."""
 
@@ -101,13 +103,13 @@ class Track:
 
 @dataclass
 class Episode:
-    """What a recording holds for learning: tracks, utterances and (simulated) truth events;
-    times in seconds since ``t0_ns``."""
+    """What a recording holds for learning: tracks, utterances and every sample the online
+    builder reads, in recorded order; times in seconds since ``t0_ns``."""
 
     t0_ns: int
     tracks: dict[int, Track]
     utterances: list[AsrUtterance]
-    events: list[InteractionEvent]
+    samples: list[Observed] = field(default_factory=list)
     name: str = "recording"
 
     def s(self, ns: int) -> float:
@@ -129,6 +131,8 @@ class Action:
     """For a motion: when the walk ended (the formation it achieved is looked up there)."""
     start_s: float | None = None
     """For speech: when the speaker started (tapped); ``t_s`` is when the text arrived."""
+    turn: CustomerTurn | None = None
+    """For a customer action: its interaction and input row, from the online builder."""
 
     @property
     def done_s(self) -> float:
@@ -141,7 +145,6 @@ class Trial:
     trial_id: str
     start_s: float
     end_s: float
-    style: str = NONE
     customer_tracks: frozenset[int] = frozenset()
 
     def contains(self, t: float) -> bool:
@@ -152,31 +155,32 @@ class Trial:
 def read_episode(
     paths: Iterable[str | Path], *, use_truth_tracks: bool = True, progress: bool = False
 ) -> Episode:
-    """Tracks, utterances and truth events of one or more recordings (the only I/O here)."""
+    """Tracks, speaker associations and utterances of one or more recordings, in recorded
+    order (the only I/O here)."""
     paths = [Path(p) for p in paths]
     track_kind = "truth/track" if use_truth_tracks else "perception/track"
     topics = [f"{ROOT}/*/{track_kind}/*", f"{ROOT}/*/speech/utterance/*",
-              f"{ROOT}/*/truth/event/*"]
+              f"{ROOT}/*/speech/association/*"]
     raw: dict[int, list[tuple[int, float, float, float, str]]] = {}
     utterances: list[AsrUtterance] = []
-    events: list[InteractionEvent] = []
+    samples: list[Observed] = []
     t0: int | None = None
     messages = read_messages(paths, topics=topics, include_invalid=False)
     for msg in tqdm(messages, disable=not progress, unit="msg", desc="reading"):
         sample = codec.decode_json(msg.data, msg.schema_name, key=msg.topic)
+        if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation):
+            continue
+        samples.append(sample)
         if isinstance(sample, PersonTrack):
+            t0 = sample.stamp_ns if t0 is None else min(t0, sample.stamp_ns)
             if sample.state == "lost":
                 continue
             heading = (sample.facing_angle_rad if sample.facing_angle_rad is not None
                        else sample.motion_angle_rad)
             raw.setdefault(sample.track_id, []).append(
                 (sample.stamp_ns, sample.x, sample.y, heading, sample.role))
-            t0 = sample.stamp_ns if t0 is None else min(t0, sample.stamp_ns)
         elif isinstance(sample, AsrUtterance):
             utterances.append(sample)
-        elif isinstance(sample, InteractionEvent):
-            events.append(sample)
-            t0 = sample.stamp_ns if t0 is None else min(t0, sample.stamp_ns)
     t0 = t0 or 0
     tracks: dict[int, Track] = {}
     for tid, rows in raw.items():
@@ -191,9 +195,7 @@ def read_episode(
             np.array([r[3] for r in dedup], dtype=float),
         )
     utterances.sort(key=lambda u: u.stamp_ns)
-    events.sort(key=lambda e: e.stamp_ns)
-    return Episode(t0, tracks, utterances, events,
-                   name=paths[0].stem if paths else "recording")
+    return Episode(t0, tracks, utterances, samples, name=paths[0].stem if paths else "recording")
 
 
 # -- the pure pipeline -----------------------------------------------------------------------
@@ -229,23 +231,11 @@ def _active(tracks: Sequence[Track], t: float, near: Pose | None = None) -> Pose
 
 
 class FormationTimeline:
-    """The held formation at every track time step, looked up by time."""
+    """The held formation at any time, from the changes the online builder saw."""
 
-    def __init__(self, times: list[float], states: list[Formation]) -> None:
-        self.times, self.states = times, states
-
-    @classmethod
-    def classify(cls, episode: Episode, classifier: FormationClassifier) -> FormationTimeline:
-        by_role = {r: [t for t in episode.tracks.values() if t.role == r] for r in ROLES}
-        grid = sorted({float(t) for tr in episode.tracks.values() if tr.role in ROLES
-                       for t in tr.t})
-        classifier.reset()
-        states = []
-        for t in grid:
-            shopkeeper = _active(by_role["shopkeeper"], t)
-            customer = _active(by_role["customer"], t, near=shopkeeper)
-            states.append(classifier.step(t, customer, shopkeeper))
-        return cls(grid, states)
+    def __init__(self, changes: Sequence[tuple[float, Formation]]) -> None:
+        self.times = [c[0] for c in changes]
+        self.states = [c[1] for c in changes]
 
     def at(self, t: float) -> Formation:
         i = bisect.bisect_right(self.times, t) - 1
@@ -277,46 +267,52 @@ def motion_actions(track: Track, stops: StopLocations) -> list[Action]:
     return out
 
 
-def speech_actions(episode: Episode) -> list[Action]:
-    return [
-        Action(episode.s(u.stamp_ns), u.speaker_role, "speech", u.track_id,
-               text=u.text.strip() or NONE, start_s=episode.s(u.tap_start_ns))
-        for u in episode.utterances if u.speaker_role in ROLES
-    ]
+def shopkeeper_speech(episode: Episode, roles: Roles) -> list[Action]:
+    """The shopkeeper's utterances (by the speaker's role, else their track's) as actions."""
+    out = []
+    for u in episode.utterances:
+        role = u.speaker_role
+        if role == "unknown" and u.track_id is not None:
+            role = roles.of(u.track_id)
+        if role in SHOP_SIDE:
+            out.append(Action(episode.s(u.stamp_ns), "shopkeeper", "speech", u.track_id,
+                              text=u.text.strip() or NONE, start_s=episode.s(u.tap_start_ns)))
+    return out
 
 
-def trials_of(episode: Episode, *, trial_gap_s: float = 1.5) -> list[Trial]:
-    """Interactions: from truth events when there are any, else customer-presence spans."""
-    if episode.events:
-        spans: dict[str, list[float]] = {}
-        style: dict[str, str] = {}
-        customers: dict[str, set[int]] = {}
-        for e in episode.events:
-            if not e.interaction_id:
-                continue
-            t = episode.s(e.stamp_ns)
-            span = spans.setdefault(e.interaction_id, [t, t])
-            span[0], span[1] = min(span[0], t), max(span[1], t)
-            if e.shopkeeper_style:
-                style[e.interaction_id] = e.shopkeeper_style.upper()
-            if e.role == "customer":
-                customers.setdefault(e.interaction_id, set()).add(e.track_id)
-        return sorted(
-            (Trial(i.upper(), a, b, style.get(i, NONE), frozenset(customers.get(i, ())))
-             for i, (a, b) in spans.items()),
-            key=lambda tr: tr.start_s,
-        )
-    spans_c = sorted((float(tr.t[0]), float(tr.t[-1]), tr.track_id)
-                     for tr in episode.tracks.values() if tr.role == "customer" and len(tr.t))
-    merged: list[list] = []
-    for a, b, tid in spans_c:
-        if merged and a - merged[-1][1] <= trial_gap_s:
-            merged[-1][1] = max(merged[-1][1], b)
-            merged[-1][2].add(tid)
+def observe(episode: Episode, builder: OnlineRows) -> list[Action]:
+    """Feed the recorded samples to the online builder in recorded order; the customer
+    actions it saw, with their turns."""
+    actions = []
+    for sample in episode.samples:
+        if isinstance(sample, PersonTrack):
+            turns = builder.see_track(sample)
+        elif isinstance(sample, SpeakerAssociation):
+            builder.see_association(sample)
+            continue
         else:
-            merged.append([a, b, {tid}])
-    return [Trial(f"{episode.name}-{k}".upper(), a, b, NONE, frozenset(ids))
-            for k, (a, b, ids) in enumerate(merged)]
+            turn = builder.see_utterance(sample)
+            turns = [] if turn is None else [turn]
+        for turn in turns:
+            row = turn.row
+            actions.append(Action(
+                episode.s(turn.stamp_ns), "customer",
+                "motion" if turn.trigger == "motion_start" else "speech",
+                turn.interaction.customer_track_id, from_=row.customer_from, to=row.customer_to,
+                text=row.customer_speech, turn=turn))
+    builder.finish(builder.presence.now_ns)
+    return actions
+
+
+def trials_of(episode: Episode, builder: OnlineRows) -> list[Trial]:
+    """The interactions the builder saw: a customer's visit, from presence."""
+    out = []
+    for inter in builder.ended:
+        end = builder.end_ns(inter.interaction_id)
+        out.append(Trial(inter.interaction_id.upper(), episode.s(inter.start_ns),
+                         episode.s(end if end is not None else inter.start_ns),
+                         frozenset({inter.customer_track_id})))
+    return sorted(out, key=lambda tr: tr.start_s)
 
 
 def _trial_for(action: Action, trials: Sequence[Trial]) -> Trial | None:
@@ -366,7 +362,7 @@ def pair_actions(
 
 @dataclass
 class EpisodeContext:
-    """What row filling looks things up in."""
+    """What filling a row's response looks things up in."""
 
     episode: Episode
     stops: StopLocations
@@ -382,35 +378,20 @@ class EpisodeContext:
         pose = _active(self.tracks(role), t, near=near)
         return NONE if pose is None else self.stops.label(pose.x, pose.y, role)
 
-    def walking(self, role: str, t: float) -> tuple[str, str]:
-        """(from, to) of the walk ``role`` is on at ``t``, else (NONE, NONE)."""
-        for track in self.tracks(role):
-            i = track.segment_at(t)
-            if i is None or track.segments[i].motion != "walking" or t < track.t[0]:
-                continue
-            segs = track.segments
-            prev = segs[i - 1] if i > 0 else None
-            nxt = segs[i + 1] if i + 1 < len(segs) else None
-            start = (prev.x, prev.y) if prev is not None else segs[i].start_xy
-            end = (nxt.x, nxt.y) if nxt is not None else segs[i].end_xy
-            return (self.stops.label(*start, role), self.stops.label(*end, role))
-        return NONE, NONE
-
 
 def _held(f: Formation) -> Formation:
     """Rows always have a formation: with one of the two out of sight, they are waiting."""
     return Formation(WAITING, NONE) if f.kind == NONE else f
 
 
-def _row(ctx: EpisodeContext, trial: Trial, index: int, act: Action,
-         response: list[Action], next_t: float | None) -> ActionPair:
-    """One row. The output formation is the one reached by the response: the state just
-    before the next action (nothing changes formation without someone moving, and moving is
-    an action), at least when the response was over; with no next action in the trial,
-    ``settle_s`` after it."""
+def _row(ctx: EpisodeContext, act: Action, response: list[Action],
+         next_t: float | None) -> ActionPair:
+    """One row: the builder's inputs and the response. The output formation is the one
+    reached by the response: the state just before the next action (nothing changes
+    formation without someone moving, and moving is an action), at least when the response
+    was over; with no next action in the trial, ``settle_s`` after it."""
+    assert act.turn is not None
     t = act.t_s
-    before = _held(ctx.formations.at(t - 1e-6))
-    sk_from, sk_to = ctx.walking("shopkeeper", t)
     motion = next((a for a in response if a.kind == "motion"), None)
     speech = next((a for a in response if a.kind == "speech"), None)
     done = max((a.done_s for a in response), default=t)
@@ -420,21 +401,8 @@ def _row(ctx: EpisodeContext, trial: Trial, index: int, act: Action,
     else:
         out_location = ctx.location("shopkeeper", speech.t_s if speech is not None else t)
     after = _held(ctx.formations.at(out_t))
-    return ActionPair(
-        trial=trial.trial_id,
-        index=index,
-        timestamp_s=round(t - trial.start_s, 3),
-        shopkeeper_style=trial.style,
-        formation=before.kind,
-        formation_target=before.target,
-        customer_from=act.from_ if act.kind == "motion" else NONE,
-        customer_to=act.to if act.kind == "motion" else NONE,
-        customer_location=(act.from_ if act.kind == "motion"
-                           else ctx.location("customer", t)),
-        shopkeeper_from=sk_from,
-        shopkeeper_to=sk_to,
-        shopkeeper_location=ctx.location("shopkeeper", t),
-        customer_speech=act.text if act.kind == "speech" else NONE,
+    return msgspec.structs.replace(
+        act.turn.row,
         out_formation=after.kind,
         out_formation_target=after.target,
         out_shopkeeper_location=out_location,
@@ -453,30 +421,23 @@ def rows_from_episode(
     segment_params: dict[str, float] | None = None,
     merge_s: float = 5.0,
     settle_s: float = 1.5,
-    trial_gap_s: float = 1.5,
 ) -> tuple[list[ActionPair], StopLocations]:
     """The action-pair rows of an episode, and the stop model used (fitted here if None)."""
     segment_tracks(episode, **(segment_params or {}))
     if stops is None:
         stops = StopLocations(site.place_positions()).fit(stops_by_role(episode))
-    classifier = FormationClassifier(
-        site.product_positions(), formation_config,
-        locate=lambda x, y: stops.label(x, y, "shopkeeper"),
-    )
-    ctx = EpisodeContext(episode, stops, FormationTimeline.classify(episode, classifier),
-                         settle_s=(formation_config or FormationConfig()).min_hold_s + settle_s)
-    actions = speech_actions(episode)
+    builder = OnlineRows(site.product_positions(), stops=stops,
+                         formation_config=formation_config, segment_params=segment_params)
+    actions = observe(episode, builder)
+    actions += shopkeeper_speech(episode, builder.presence.roles)
     for track in episode.tracks.values():
-        if track.role in ROLES:
+        if track.role in SHOP_SIDE:
             actions += motion_actions(track, stops)
-    trials = trials_of(episode, trial_gap_s=trial_gap_s)
-    rows: list[ActionPair] = []
-    counters: dict[str, int] = {}
-    for trial, act, response, next_t in pair_actions(actions, trials, merge_s=merge_s):
-        index = counters.get(trial.trial_id, 0)
-        counters[trial.trial_id] = index + 1
-        rows.append(_row(ctx, trial, index, act, response, next_t))
-    return rows, stops
+    timeline = FormationTimeline([(episode.s(ns), f) for ns, f in builder.formation_changes])
+    ctx = EpisodeContext(episode, stops, timeline,
+                         settle_s=(formation_config or FormationConfig()).min_hold_s + settle_s)
+    pairs = pair_actions(actions, trials_of(episode, builder), merge_s=merge_s)
+    return [_row(ctx, act, response, next_t) for _, act, response, next_t in pairs], stops
 
 
 def rows_from_recording(
@@ -493,15 +454,14 @@ def rows_from_recording(
 
     ``site`` (a :class:`~netrobot.shop.site.Site`, a shipped site's name or a site file;
     default ``camera-shop``) gives the places stop locations are named after and where the
-    products are; ``stops`` is a fitted stop model to use instead of fitting one on these recordings
-    (fit on training recordings, reuse for test ones, so labels mean the same).
+    products are; ``stops`` is a fitted stop model to use instead of fitting one on these
+    recordings (fit on training recordings, reuse for test ones, so labels mean the same).
     """
     if isinstance(paths, str | Path):
         paths = [paths]
     if not isinstance(site, Site):
         site = load_site(site or "camera-shop")
     episode = read_episode(paths, use_truth_tracks=use_truth_tracks, progress=progress)
-    rows, _ = rows_from_episode(episode, site, stops=stops,
-                                formation_config=formation_config,
+    rows, _ = rows_from_episode(episode, site, stops=stops, formation_config=formation_config,
                                 segment_params=segment_params)
     return rows

@@ -26,10 +26,13 @@ that the naive Bayes is not simply a weak learner.
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from netrobot import codec
+from netrobot.keys import ROOT
 from netrobot.learning.baselines import (
     FaithfulPredictor,
     MajorityPredictor,
@@ -46,6 +49,8 @@ from netrobot.learning.labelers import ActionLabeler, ReferenceClusterLabeler
 from netrobot.learning.labels import ResponseLabel, place_of, spatial_of
 from netrobot.learning.predictor import Predictor, ShopkeeperPredictor
 from netrobot.learning.rows import FORMATIONS, NONE, ActionPair
+from netrobot.messages import InteractionEvent
+from netrobot.recording.reader import read_messages
 
 # -- metrics --------------------------------------------------------------------------------
 
@@ -320,3 +325,15 @@ def standard_models() -> dict[str, Callable[[], Predictor]]:
         "improved": ShopkeeperPredictor,
         "nn_retrieval": NearestNeighbourRetrieval,
     }
+
+
+def read_truth_events(paths: Sequence[str | Path]) -> list[InteractionEvent]:
+    """The simulator's ground-truth interaction events (``truth/event``) of recordings, in
+    time order: for scoring what was learned from the sensor network's own samples."""
+    out = []
+    for msg in read_messages([Path(p) for p in paths], topics=[f"{ROOT}/*/truth/event/*"],
+                             include_invalid=False):
+        sample = codec.decode_json(msg.data, msg.schema_name, key=msg.topic)
+        if isinstance(sample, InteractionEvent):
+            out.append(sample)
+    return sorted(out, key=lambda e: e.stamp_ns)
