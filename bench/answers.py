@@ -55,7 +55,7 @@ def questions(shop: Scenario, rows: list[ActionPair]) -> list[tuple[int, str, st
         intent = heard.get(r.customer_speech.lower())
         if intent is None:
             continue
-        named = [p.id for p in shop.products if shop.answers_right(p.id, intent.id,
+        named = [p.id for p in shop.site.products if shop.answers_right(p.id, intent.id,
                                                                       r.shopkeeper_speech)]
         if len(named) == 1:
             out.append((k, named[0], intent.id))
