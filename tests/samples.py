@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from netrobot import codec, keys
 from netrobot import messages as m
+from netrobot.recording.channels import to_entry
+from netrobot.recording.writer import RecordingWriter
 
 HEADER = {"stamp_ns": 1_700_000_000_000_000_000, "frame_id": "world", "source": "test-1", "seq": 7}
 SHELF = m.Location(name="sony", x=1.0, y=2.5)
@@ -142,3 +145,21 @@ EXAMPLES: dict[str, m.Sample] = {
                            shopkeeper_style="proactive"),
     ]
 }
+
+
+def write_recording(path, n=30, *, site="t"):
+    """A small recording: ``n`` tracks on three keys 0.1 s apart, then one invalid sample."""
+    wire = codec.encode(EXAMPLES["netrobot.PersonTrack"])
+    with RecordingWriter(path, site=site) as writer:
+        for i in range(n):
+            key = keys.key("perception", "track", i % 3, site=site)
+            writer.write(
+                to_entry(key, wire.payload, wire.encoding, None, 10**18 + i * 10**8),
+                10**18 + i * 10**8,
+            )
+        writer.write(
+            to_entry(f"netrobot/{site}/perception/track/9", b"{oops", wire.encoding, None,
+                     10**18 + n * 10**8),
+            10**18 + n * 10**8,
+        )
+    return path

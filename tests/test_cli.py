@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 from helpers import wait_until
 from mcap_core import check_with_mcap_core
-from samples import EXAMPLES
+from samples import EXAMPLES, write_recording
 
 from netrobot import keys
 from netrobot.bus.local import loopback_endpoint
@@ -50,29 +50,8 @@ def test_help_explains_every_command(command):
             assert flag in result.output, (command, flag)
 
 
-def _write_recording(path, n=30):
-    track = EXAMPLES["netrobot.PersonTrack"]
-    from netrobot import codec
-
-    wire = codec.encode(track)
-    with RecordingWriter(path, site="t") as writer:
-        for i in range(n):
-            key = keys.key("perception", "track", i % 3, site="t")
-            writer.write(
-                to_entry(key, wire.payload, wire.encoding, None, 10**18 + i * 10**8),
-                10**18 + i * 10**8,
-            )
-        writer.write(
-            to_entry(
-                "netrobot/t/perception/track/9", b"{oops", wire.encoding, None, 10**18 + n * 10**8
-            ),
-            10**18 + n * 10**8,
-        )
-    return path
-
-
 def test_info_and_cat(tmp_path):
-    path = _write_recording(tmp_path / "r.mcap")
+    path = write_recording(tmp_path / "r.mcap")
     result = CliRunner().invoke(cli, ["info", str(path), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.output)
@@ -115,7 +94,7 @@ def test_rotation_by_size_gives_files_that_merge_back(tmp_path):
 
 
 def test_recover_refuses_to_overwrite(tmp_path):
-    path = _write_recording(tmp_path / "r.mcap")
+    path = write_recording(tmp_path / "r.mcap")
     result = CliRunner().invoke(cli, ["recover", str(path), "-o", str(path)])
     assert result.exit_code != 0 and "refusing to overwrite" in str(result.exception)
 

@@ -7,10 +7,10 @@ from netrobot.bus.pubsub import (
     subscribe_raw,
     subscribe_samples,
 )
-from netrobot.bus.session import DEFAULT_ROUTER_ENDPOINT, SessionSettings, open_session
+from netrobot.bus.session import LOCAL_BUS, SessionSettings, open_session
 
 __all__ = [
-    "DEFAULT_ROUTER_ENDPOINT",
+    "LOCAL_BUS",
     "Counters",
     "RawSample",
     "SamplePublisher",

@@ -5,10 +5,12 @@
    (``$NETROBOT_CACHE`` overrides) by scenario, count and seed.
 2. A :class:`~netrobot.learning.model.ShopkeeperModel` trained on them, cached by the
    content of the recording.
-3. Every service as its own process on loopback, explicit TCP endpoints on free ports (no
-   multicast): a Zenoh router, the recorder, segmentation, formations, behaviour, the
-   simulated robot (:func:`~netrobot.sim.live_robot.make_robot`) and the simulated
-   shop with robot-served customers (:class:`~netrobot.sim.live_robot.RobotWorld`).
+3. Every service as its own process on the machine's local bus (the embedded default,
+   :data:`~netrobot.bus.session.LOCAL_BUS`, loopback only, no multicast), so ``netrobot
+   echo``, ``topics``, ``status`` and ``view`` in another terminal see it with no flags:
+   the recorder, segmentation, formations, behaviour, the simulated robot
+   (:func:`~netrobot.sim.live_robot.make_robot`) and the simulated shop with robot-served
+   customers (:class:`~netrobot.sim.live_robot.RobotWorld`).
 4. A live transcript like the paper's Table I (per scene: the customer's speech and motion,
    the robot's speech and motion), everything recorded to ``recordings/``, and a plot of the
    trajectories.
@@ -156,8 +158,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     from rich.markup import escape
     from rich.table import Table
 
-    from netrobot.bus.local import free_port, loopback_endpoint
-    from netrobot.bus.session import SessionSettings, open_session
+    from netrobot.bus.session import LOCAL_BUS, SessionSettings, open_session
     from netrobot.sim.live_robot import Transcript, load_frames
     from netrobot.sim.plot import plot_trajectories
     from netrobot.sim.scenario import load_scenario
@@ -172,18 +173,14 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     output.mkdir(parents=True, exist_ok=True)
     run_dir = output / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    hub = loopback_endpoint(free_port())
-
     def endpoints() -> list[str]:
-        return ["-e", hub, "-l", loopback_endpoint(free_port()), "--site", site]
+        return ["--site", site]  # no session flags: every process joins the local bus
 
     procs = Processes(run_dir)
     frames_path = run_dir / "frames.msgpack"
     rows: list = []
     transcript = Transcript()
     try:
-        procs.start("router", ["-m", "netrobot", "router", "-l", hub, "--site", site])
-        time.sleep(0.5)
         procs.start("recorder", ["-m", "netrobot", "record", "-o", str(output),
                                  *endpoints()])
         for name, command in (("segmentation", "segments"), ("formation", "formations"),
@@ -194,7 +191,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
         procs.start("robot", ["-m", "netrobot.sim.live_robot", "robot", "--model",
                               str(model_dir), "--speed", str(speed), "--scenario", scenario,
                               "--robot-id", ROBOT_ID, *endpoints()])
-        with open_session(SessionSettings(connect=(hub,), site=site)) as session:
+        with open_session(SessionSettings(site=site)) as session:
             deadline = time.monotonic() + 60
             while not set(SERVICES) <= _alive(session, site):
                 procs.check()
@@ -202,7 +199,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
                     missing = set(SERVICES) - _alive(session, site)
                     raise click.ClickException(f"services did not start: {sorted(missing)}")
                 time.sleep(0.2)
-            echo(f"services up on {hub}: {', '.join(SERVICES)}")
+            echo(f"services up on the local bus {LOCAL_BUS}: {', '.join(SERVICES)}")
             table = Table(title=f"{customers} customer(s), the robot as shopkeeper",
                           show_lines=False)
             for col in ("t (s)", "customer: speech / motion", "robot: speech / motion"):
