@@ -96,7 +96,7 @@ def test_rotation_by_size_gives_files_that_merge_back(tmp_path):
 def test_recover_refuses_to_overwrite(tmp_path):
     path = write_recording(tmp_path / "r.mcap")
     result = CliRunner().invoke(cli, ["recover", str(path), "-o", str(path)])
-    assert result.exit_code != 0 and "refusing to overwrite" in str(result.exception)
+    assert result.exit_code == 2 and "refusing to overwrite" in result.output
 
 
 def test_status_topics_and_echo_see_a_live_service(tmp_path):

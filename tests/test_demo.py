@@ -1,9 +1,18 @@
 """`netrobot demo --quick` as a user runs it: a subprocess on a fresh cache, every service its
-own process; the transcript, the recording and the plot it leaves behind."""
+own process; the transcript, the recording and the plot it leaves behind. While it runs, the
+bus it uses is the local one: only loopback sockets listen, commands with no session flags
+see it, and a raw Zenoh client at the documented endpoint gets its samples.
 
+The demo runs in a private network namespace (:class:`helpers.PrivateNetwork`): its bus is
+the machine-wide tcp/127.0.0.1:7447, which other test suites on this machine use too."""
+
+import json
 import os
 import subprocess
 import sys
+import threading
+
+from helpers import PrivateNetwork, wait_until
 
 from netrobot import codec
 from netrobot.messages import AsrUtterance, PersonTrack, RobotAction, RobotState
@@ -13,15 +22,29 @@ from netrobot.recording.reader import read_messages
 def test_quick_demo_serves_a_customer_records_and_plots(tmp_path):
     out, plot = tmp_path / "recordings", tmp_path / "demo.png"
     env = {**os.environ, "NETROBOT_CACHE": str(tmp_path / "cache"), "COLUMNS": "200"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "netrobot", "demo", "--quick", "-o", str(out),
-         "--plot", str(plot)],
-        capture_output=True, text=True, timeout=280, env=env)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    stdout = proc.stdout
+    with PrivateNetwork() as net:
+        proc = subprocess.Popen(
+            net.argv([sys.executable, "-m", "netrobot", "demo", "--quick", "-o", str(out),
+                      "--plot", str(plot)]),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+        reader.start()
+        try:
+            wait_until(lambda: any("services up" in line for line in lines) or
+                       proc.poll() is not None, timeout=240, what="the demo's services")
+            _check_the_running_demos_bus(net)
+            _, err = proc.communicate(timeout=240)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        reader.join(timeout=10)
+    stdout = "".join(lines)
+    assert proc.returncode == 0, stdout[-3000:] + err[-3000:]
     # trained from scratch on the fresh cache, services up, a transcript of scenes
     assert "simulating 20 human-human interactions" in stdout
-    assert "services up on tcp/127.0.0.1:" in stdout
+    assert "services up on the local bus tcp/127.0.0.1:7447" in stdout
     scenes = [line for line in stdout.splitlines() if " customer " in line and " robot " in line]
     assert len(scenes) >= 3, stdout
     assert any("walks from DOOR" in line for line in scenes), stdout
@@ -47,3 +70,33 @@ def test_quick_demo_serves_a_customer_records_and_plots(tmp_path):
     info = subprocess.run([sys.executable, "-m", "netrobot", "info", str(recording)],
                           capture_output=True, text=True, timeout=60)
     assert info.returncode == 0 and "behaviour/action/robot-1" in info.stdout
+
+
+FOREIGN_CLIENT = """
+import sys, threading, zenoh
+conf = zenoh.Config()
+conf.insert_json5("mode", '"client"')
+conf.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+got = threading.Event()
+keys = []
+with zenoh.open(conf) as session:
+    session.declare_subscriber("netrobot/**", lambda s: (keys.append(str(s.key_expr)), got.set()))
+    got.wait(60)
+print(keys[0] if keys else "nothing")
+"""
+
+
+def _check_the_running_demos_bus(net: PrivateNetwork) -> None:
+    """Only loopback listens; topics/status with no flags and a raw client see the demo."""
+    listening = net.listening()
+    assert "127.0.0.1:7447" in listening, listening
+    assert all(a.startswith(("127.0.0.1:", "[::1]:")) for a in listening), listening
+    run = lambda *argv: subprocess.run(net.argv(list(argv)), capture_output=True,  # noqa: E731
+                                       text=True, timeout=90)
+    topics = run(sys.executable, "-m", "netrobot", "topics", "--duration", "3")
+    assert topics.returncode == 0 and "netrobot/shop1/" in topics.stdout, topics.stderr
+    status = run(sys.executable, "-m", "netrobot", "status", "--json")
+    services = {row["service"] for row in json.loads(status.stdout)["services"]}
+    assert {"recorder", "behaviour", "robot"} <= services, status.stdout
+    client = run(sys.executable, "-c", FOREIGN_CLIENT)
+    assert client.stdout.startswith("netrobot/shop1/"), client.stdout + client.stderr

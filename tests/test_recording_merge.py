@@ -171,7 +171,7 @@ def test_merge_cli_and_bad_inputs(tmp_path):
     assert info["message_count"] == len(expected) and len(info["link_gaps"]) == 1
 
     again = CliRunner().invoke(cli, ["merge", str(central), "-o", str(out)])
-    assert "refusing to overwrite" in str(again.exception)
+    assert again.exit_code == 2 and "refusing to overwrite" in again.output
 
     text = tmp_path / "notes.mcap"
     text.write_text("not a recording\n" * 10)

@@ -29,6 +29,10 @@ class SampleError(NetrobotError):
         super().__init__(f"{reason}{where}: {message}")
 
 
+class PathError(NetrobotError):
+    """A file or directory a command was given cannot be used (see :mod:`netrobot.files`)."""
+
+
 class RecordingError(NetrobotError):
     """An MCAP recording cannot be read, written or recovered."""
 

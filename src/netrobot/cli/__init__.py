@@ -23,6 +23,7 @@ from netrobot.cli import (
     view,
 )
 from netrobot.errors import NetrobotError
+from netrobot.files import os_reason
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -47,14 +48,25 @@ for module in (recordings, live, sim, perception, phones, demo, learning, behavi
 
 
 def main() -> None:
-    """Console entry point: netrobot errors become one clear line and exit code 2."""
+    """Console entry point: an expected failure is one clear line and exit code 2.
+
+    That is a netrobot error, a bad argument value (a missing file, an output that exists)
+    or an operating-system error (a full disk); other usage errors get click's usage text.
+    """
     try:
         cli.main(standalone_mode=False)
     except click.exceptions.Abort:
         sys.exit(130)
+    except click.BadParameter as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(exc.exit_code)
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
     except NetrobotError as exc:
         click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"error: {where}{os_reason(exc)}", err=True)
         sys.exit(2)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from netrobot.cli.paths import OutputDir
 from netrobot.deploy import render as rendering
 from netrobot.deploy import security, systemd
 from netrobot.deploy.topology import load_topology
@@ -18,8 +19,7 @@ topology_argument = click.argument(
     "topology_file", metavar="TOPOLOGY", type=click.Path(exists=True, dir_okay=False,
                                                          path_type=Path))
 output_option = click.option("-o", "--output", required=True,
-                             type=click.Path(file_okay=False, path_type=Path),
-                             help="Directory to write into (created).")
+                             type=OutputDir(), help="Directory to write into (created).")
 force_option = click.option("--force", is_flag=True, help="Replace files that already exist.")
 
 

@@ -15,7 +15,8 @@ from rich.table import Table
 from netrobot import codec
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import console, session_options, stop_event
-from netrobot.errors import SampleError
+from netrobot.cli.paths import OutputFile, RecordingOutput
+from netrobot.errors import RecordingError, SampleError
 from netrobot.recording.merge import DEFAULT_WINDOW_S, merge_files, sequence_gaps
 from netrobot.recording.player import Player, PlayOptions
 from netrobot.recording.reader import RecordedMessage, read_messages
@@ -41,7 +42,7 @@ files_argument = click.argument(
 @click.option(
     "-o",
     "--output",
-    type=click.Path(path_type=Path),
+    type=RecordingOutput(),
     default=Path("recordings"),
     show_default=True,
     help="A .mcap file, or a directory for timestamped files.",
@@ -87,13 +88,17 @@ def record(
     )
     stop = stop_event()
     with open_session(settings) as session:
-        recorder = Recorder(session, config, site=settings.site, instance=instance)
+        recorder = Recorder(session, config, site=settings.site, instance=instance,
+                            on_failure=lambda _exc: stop.set())
         with recorder:
             click.echo(f"recording {', '.join(config.key_exprs)} to {output}", err=True)
             stop.wait(duration)
         counts = recorder.counters.snapshot()
     for path in recorder.writer.paths:
         click.echo(str(path))
+    if recorder.failure is not None:
+        raise RecordingError(f"recorder stopped after {counts.get('recorded', 0)} samples: "
+                             f"{recorder.failure_reason}")
     click.echo(
         f"recorded {counts.get('recorded', 0)} samples, dropped {counts.get('dropped', 0)}",
         err=True,
@@ -264,7 +269,7 @@ def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None) -> 
     "-o",
     "--output",
     required=True,
-    type=click.Path(path_type=Path),
+    type=OutputFile(),
     help="Where to write the repaired recording (never overwritten).",
 )
 def recover(src: Path, output: Path) -> None:
@@ -282,7 +287,7 @@ def recover(src: Path, output: Path) -> None:
     "-o",
     "--output",
     required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputFile(),
     help="The merged recording (never overwritten).",
 )
 @click.option(

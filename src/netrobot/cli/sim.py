@@ -8,6 +8,8 @@ import click
 
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.paths import OutputFile
+from netrobot.recording.writer import check_output
 from netrobot.sim.scenario import builtin_scenarios, load_scenario
 
 
@@ -45,7 +47,7 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
 @click.option(
     "--plot",
     "plot_path",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputFile(),
     help="Also draw trajectories and stops over the floor plan to this PNG.",
 )
 @click.option("--live", is_flag=True, help="Publish on the bus instead of writing a file.")
@@ -75,6 +77,8 @@ def simulate(
     publish depth frames, phone utterances and ground truth (netrobot/<site>/truth/**) on
     the bus, as the real shop would.
     """
+    if not live:
+        check_output(output)
     shop = load_scenario(scenario)
     if live:
         _run_live(shop, interactions, seed, depth, rate_hz, speed, settings)

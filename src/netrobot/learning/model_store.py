@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from netrobot import __version__
-from netrobot.errors import NetrobotError
+from netrobot.errors import NetrobotError, PathError
+from netrobot.files import os_reason, output_dir
 
 FORMAT = "netrobot-model/1"
 
@@ -50,6 +52,17 @@ def file_digest(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def check_model_output(directory: str | Path) -> Path:
+    """Check that a model can be saved at ``directory``: :func:`save_model` replaces what is
+    there, so that must be nothing, an empty directory or a model. Raises :class:`PathError`."""
+    directory = output_dir(directory)
+    if directory.is_dir() and any(directory.iterdir()) and not (
+            directory / "manifest.json").is_file():
+        raise PathError(f"{directory}: exists and is not a netrobot model (no manifest.json); "
+                        "refusing to replace it")
+    return directory
 
 
 def save_model(
@@ -97,15 +110,34 @@ def save_model(
 def load_model(directory: str | Path) -> StoredModel:
     """Read a model directory; raises :class:`ModelError` with what is wrong."""
     directory = Path(directory)
-    try:
-        manifest = json.loads((directory / "manifest.json").read_text())
-        config = json.loads((directory / "config.json").read_text())
-        with np.load(directory / "arrays.npz", allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except FileNotFoundError as exc:
-        raise ModelError(f"{directory}: not a netrobot model ({exc.filename} missing)") from exc
-    except (ValueError, json.JSONDecodeError) as exc:
-        raise ModelError(f"{directory}: unreadable model: {exc}") from exc
+    manifest = _read_json(directory / "manifest.json")
     if manifest.get("format") != FORMAT:
-        raise ModelError(f"{directory}: format {manifest.get('format')!r}, expected {FORMAT!r}")
+        raise ModelError(f"{directory / 'manifest.json'}: format {manifest.get('format')!r}, "
+                         f"expected {FORMAT!r}")
+    config = _read_json(directory / "config.json")
+    path = directory / "arrays.npz"
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except FileNotFoundError:
+        raise ModelError(f"{directory}: not a netrobot model ({path.name} missing)") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: {os_reason(exc)}") from None
+    except (ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ModelError(f"{path}: not a readable array file ({exc})") from None
     return StoredModel(manifest, config, arrays)
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """One of a model's JSON files; :class:`ModelError` naming the file and what is wrong."""
+    try:
+        value = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise ModelError(f"{path.parent}: not a netrobot model ({path.name} missing)") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: {os_reason(exc)}") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise ModelError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(value, dict):
+        raise ModelError(f"{path}: expected a JSON object, got {type(value).__name__}")
+    return value

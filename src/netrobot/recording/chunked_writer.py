@@ -84,6 +84,10 @@ class ChunkedWriter:
         if self._worker is None:
             write()
             return
+        done = [f for f in self._pending if f.done()]
+        self._pending = [f for f in self._pending if not f.done()]
+        for future in done:  # a write that failed stops the writer here, not silently later
+            future.result()
         self._slots.acquire()  # bounded backlog: a slow disk slows the caller, not memory
 
         def run() -> None:
@@ -92,7 +96,6 @@ class ChunkedWriter:
             finally:
                 self._slots.release()
 
-        self._pending = [f for f in self._pending if not f.done()]
         self._pending.append(self._worker.submit(run))
 
     def _drain(self) -> None:

@@ -36,9 +36,10 @@ from mcap.reader import make_reader
 
 from netrobot import __version__
 from netrobot.errors import RecordingError
+from netrobot.files import mcap_state, recording_problem
 from netrobot.recording.channels import META_INVALID, META_SOURCE, ChannelSpec, Entry
 from netrobot.recording.chunk_reader import ChannelInfo, iter_messages
-from netrobot.recording.chunked_writer import MAGIC, ChunkedWriter
+from netrobot.recording.chunked_writer import ChunkedWriter
 from netrobot.recording.reader import RecordedMessage
 from netrobot.recording.writer import META_NAME, PROFILE
 
@@ -172,32 +173,17 @@ class MergeReport:
     """Metadata records copied from the inputs (drop reports, link gaps, ...)."""
 
 
-def _recover_hint(path: Path) -> str:
-    return f"run 'netrobot recover {path} -o FIXED.mcap' and merge FIXED.mcap"
-
-
 def check_input(path: Path) -> int | None:
     """Fail early and clearly on what cannot be merged; the message count when indexed."""
     if not path.is_file():
-        raise RecordingError(f"{path} does not exist")
+        raise RecordingError(f"{path}: no such file")
+    if mcap_state(path) != "complete":
+        raise recording_problem(path)
     with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise RecordingError(f"{path} is not an MCAP recording (no MCAP magic at its start)")
-        f.seek(0, os.SEEK_END)
-        if f.tell() < 2 * len(MAGIC):
-            raise RecordingError(f"{path} is truncated: {_recover_hint(path)}")
-        f.seek(-len(MAGIC), os.SEEK_END)
-        if f.read(len(MAGIC)) != MAGIC:
-            raise RecordingError(
-                f"{path} is truncated (no MCAP footer: was its recorder killed?); "
-                + _recover_hint(path)
-            )
-        f.seek(0)
         try:
             summary = make_reader(f).get_summary()
         except (McapError, EOFError, ValueError, struct.error) as exc:
-            raise RecordingError(f"{path} is damaged ({exc}); {_recover_hint(path)}") from exc
+            raise recording_problem(path, exc) from exc
     if summary is None or summary.statistics is None:
         return None
     return summary.statistics.message_count
@@ -253,7 +239,7 @@ def read_entries(path: str | Path) -> Iterator[Logged]:
                     spec = cache[id(raw.channel)] = _spec_for(raw.channel, specs)
                 yield Logged(raw.log_ns, Entry(spec, raw.publish_ns, raw.sequence, raw.data))
     except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
-        raise RecordingError(f"cannot read {path}: {exc}; {_recover_hint(path)}") from exc
+        raise recording_problem(path, exc) from exc
 
 
 def _input_metadata(path: Path) -> list[tuple[str, dict[str, str]]]:

@@ -12,7 +12,7 @@ import zenoh
 from mcap.exceptions import McapError
 
 from netrobot import codec
-from netrobot.errors import RecordingError
+from netrobot.files import recording_problem
 from netrobot.recording.channels import META_INVALID, to_wire
 from netrobot.recording.chunk_reader import RawMessage, iter_messages
 
@@ -79,10 +79,7 @@ def _iter_file(
             ):
                 yield RecordedMessage(*raw)
     except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
-        raise RecordingError(
-            f"cannot read {path}: {exc}; if the recorder was killed, run "
-            f"'netrobot recover {path} -o FIXED.mcap'"
-        ) from exc
+        raise recording_problem(path, exc) from exc
 
 
 def read_messages(

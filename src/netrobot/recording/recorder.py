@@ -16,10 +16,11 @@ open, so a recorder killed mid-gap still says so) and again when it is back (clo
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +31,7 @@ from mcap.reader import make_reader
 from netrobot import keys
 from netrobot.bus.link import LinkChange, LinkWatcher
 from netrobot.bus.pubsub import RawSample, to_raw
-from netrobot.errors import RecordingError
+from netrobot.files import os_reason, recording_problem
 from netrobot.recording.channels import to_entry
 from netrobot.recording.writer import RecordingWriter, RotationPolicy
 from netrobot.service import Service
@@ -98,7 +99,7 @@ def read_link_gaps(paths: Iterable[str | Path]) -> list[LinkGap]:
             with open(path, "rb") as f:
                 records += [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
         except Exception as exc:  # mcap raises several unrelated types on damaged files
-            raise RecordingError(f"cannot read metadata of {path}: {exc}") from exc
+            raise recording_problem(path, exc) from exc
     return link_gaps(records)
 
 
@@ -119,10 +120,18 @@ class Recorder(Service):
     name = "recorder"
 
     def __init__(
-        self, session: zenoh.Session, config: RecorderConfig = RecorderConfig(), **kwargs: object
+        self,
+        session: zenoh.Session,
+        config: RecorderConfig = RecorderConfig(),
+        *,
+        on_failure: Callable[[BaseException], object] | None = None,
+        **kwargs: object,
     ) -> None:
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.config = config
+        self.failure: BaseException | None = None
+        """What stopped the writer thread (the disk is full, the directory went away, ...)."""
+        self._on_failure = on_failure
         self._queue: collections.deque[RawSample] = collections.deque()
         self._queued_bytes = 0
         self._lock = threading.Lock()
@@ -212,6 +221,10 @@ class Recorder(Service):
         self._wake.set()
         if self._thread is not None:
             self._thread.join()
+        if self.failure is not None:
+            with contextlib.suppress(Exception):  # the file is as good as the failure left it
+                self.writer.close()
+            return
         self._report_drops()
         self._report_links()
         if self._gap is not None:  # stopped while unlinked: the gap lasts to the end
@@ -222,6 +235,8 @@ class Recorder(Service):
         self.writer.close()
 
     def status(self) -> tuple[str, str]:
+        if self.failure is not None:
+            return "error", f"stopped recording: {self.failure_reason}"
         dropped = self.counters["dropped"]
         path = self.writer.path
         message = f"writing {path}" if path else "waiting for samples"
@@ -230,7 +245,31 @@ class Recorder(Service):
         return ("degraded", f"{dropped} samples dropped; {message}") if dropped else ("ok", message)
 
     # -- writer thread -------------------------------------------------------------------
+    @property
+    def failure_reason(self) -> str:
+        """What went wrong with the writer, naming the file, in one line ("" while fine)."""
+        exc = self.failure
+        if exc is None:
+            return ""
+        where = self.writer.path or self.config.output
+        if isinstance(exc, OSError):
+            return f"cannot write {exc.filename or where}: {os_reason(exc)}"
+        return f"cannot write {where}: {exc or type(exc).__name__}"
+
     def _write_loop(self) -> None:
+        try:
+            self._write_until_stopped()
+        except Exception as exc:  # the file cannot be written: stop loudly, not silently
+            self.failure = exc
+            with self._lock:  # nothing more is queued for a writer that is gone
+                self._closed = True
+                self._queue.clear()
+                self._queued_bytes = 0
+            log.error("recorder %s stopped: %s", self.instance, self.failure_reason)
+            if self._on_failure is not None:
+                self._on_failure(exc)
+
+    def _write_until_stopped(self) -> None:
         next_flush = time.monotonic() + self.config.flush_interval_s
         while True:
             batch = self._take_batch()

@@ -16,6 +16,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 from netrobot.errors import RecordingError
+from netrobot.files import mcap_state, not_mcap_message, output_file
 
 
 @dataclass(frozen=True)
@@ -28,11 +29,27 @@ class RecoveryReport:
 
 
 def recover(src: str | Path, dst: str | Path) -> RecoveryReport:
+    """Copy every complete record of ``src`` into a new, indexed ``dst``.
+
+    Raises :class:`RecordingError` for a source that is not MCAP at all (nothing to recover
+    from) and :class:`~netrobot.errors.PathError` for an output that exists or cannot be made.
+    """
     src, dst = Path(src), Path(dst)
     if not src.is_file():
-        raise RecordingError(f"{src} does not exist")
-    if dst.exists():
-        raise RecordingError(f"{dst} exists; refusing to overwrite")
+        raise RecordingError(f"{src}: no such file")
+    state = mcap_state(src)
+    if state in ("empty", "not_mcap"):
+        raise RecordingError(f"{not_mcap_message(src, state)}: nothing to recover")
+    output_file(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        return _copy_records(src, dst)
+    except BaseException:
+        dst.unlink(missing_ok=True)
+        raise
+
+
+def _copy_records(src: Path, dst: Path) -> RecoveryReport:
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
     messages = 0

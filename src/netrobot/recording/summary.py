@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from netrobot.errors import RecordingError
+from netrobot.files import recording_problem
 from netrobot.recording.reader import read_messages
 from netrobot.recording.recorder import DROPS_META, TOTALS_META
 
@@ -51,7 +51,7 @@ def _metadata(path: Path) -> list[tuple[str, dict[str, str]]]:
         with open(path, "rb") as f:
             return [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
     except Exception as exc:  # mcap raises several unrelated types on damaged files
-        raise RecordingError(f"cannot read metadata of {path}: {exc}") from exc
+        raise recording_problem(path, exc) from exc
 
 
 def _gaps(times: list[int]) -> tuple[int, float]:

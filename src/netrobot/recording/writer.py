@@ -17,6 +17,7 @@ from typing import BinaryIO
 
 from netrobot import __version__
 from netrobot.errors import RecordingError
+from netrobot.files import output_dir, output_file, path_problem
 from netrobot.recording.channels import ChannelSpec, Entry
 from netrobot.recording.chunked_writer import ChunkedWriter, Compression
 
@@ -30,6 +31,13 @@ class RotationPolicy:
 
     max_bytes: int | None = None
     max_duration_s: float | None = None
+
+
+def check_output(output: str | Path) -> Path:
+    """Check a recording's output before anything starts: a ``.mcap`` file that must not
+    exist yet, or a directory for timestamped files. Raises :class:`PathError`."""
+    output = Path(output)
+    return output_file(output) if output.suffix == ".mcap" else output_dir(output)
 
 
 def _utc_stamp() -> str:
@@ -50,12 +58,15 @@ class RecordingWriter:
         compression: Compression = "zstd",
         background: bool = True,
     ) -> None:
-        output = Path(output)
+        output = check_output(output)
         if output.suffix == ".mcap":
             self._dir, self._stem = output.parent, output.stem
         else:
             self._dir, self._stem = output, f"netrobot_{site}_{_utc_stamp()}"
-        self._dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self._dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise path_problem(self._dir, exc) from None
         self._meta = {
             "site": site,
             "netrobot_version": __version__,
