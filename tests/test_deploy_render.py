@@ -252,3 +252,22 @@ def test_secrets_give_each_edge_router_a_dictionary_of_its_own_host(shop, tmp_pa
         assert (tmp_path / f"{host}.users").read_text() == f"{host}:{passwords[host]}\n"
         assert (tmp_path / f"{host}.users").stat().st_mode & 0o777 == 0o600
     assert not (tmp_path / "compute.users").exists()  # the site router reads users.txt
+
+
+@pytest.mark.parametrize(("service", "message"), [
+    ("{name: tracker, command: trakc}",
+     "service box/tracker: 'trakc' is not a netrobot command; did you mean 'track'?"),
+    ("{name: rec, command: record, args: [--flush-every, '1']}",
+     "service box/rec: 'netrobot record --flush-every 1': No such option '--flush-every'"),
+    ("{name: rec, command: record, args: [-o]}",
+     "service box/rec: 'netrobot record -o': Option '-o' requires an argument"),
+])
+def test_render_refuses_a_service_the_cli_does_not_have(tmp_path, service, message):
+    topo = tmp_path / "site.yaml"
+    topo.write_text("site: s\nrouter: box\nhosts:\n  box:\n    address: 127.0.0.1\n"
+                    f"    services:\n      - {service}\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["deploy", "render", str(topo), "-o", str(out)])
+    assert result.exit_code != 0
+    assert message in str(result.exception), result.exception
+    assert not out.exists()  # nothing written for a topology that cannot run

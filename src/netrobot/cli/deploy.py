@@ -3,7 +3,9 @@ and systemd units, written to a directory to copy onto the shop's machines."""
 
 from __future__ import annotations
 
+import difflib
 import os
+import shlex
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -12,7 +14,8 @@ import click
 from netrobot.cli.paths import OutputDir
 from netrobot.deploy import render as rendering
 from netrobot.deploy import security, systemd
-from netrobot.deploy.topology import load_topology
+from netrobot.deploy.commands import service_argv
+from netrobot.deploy.topology import Topology, load_topology
 from netrobot.errors import ConfigError
 
 topology_argument = click.argument(
@@ -21,6 +24,30 @@ topology_argument = click.argument(
 output_option = click.option("-o", "--output", required=True,
                              type=OutputDir(), help="Directory to write into (created).")
 force_option = click.option("--force", is_flag=True, help="Replace files that already exist.")
+
+
+def check_service_commands(topology: Topology, origin: str | Path) -> None:
+    """Every service's command line parses with the real command's options, or a
+    :class:`ConfigError` naming the service. Values are not checked: paths and models
+    are the target host's, not this machine's."""
+    root = click.get_current_context().find_root()
+    group = root.command
+    assert isinstance(group, click.Group)
+    for host, spec in topology.hosts.items():
+        for service in spec.services:
+            where = f"{origin}: service {host}/{service.name}"
+            command = group.get_command(root, service.command)
+            if command is None:
+                close = difflib.get_close_matches(service.command, group.list_commands(root), 1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ConfigError(f"{where}: {service.command!r} is not a netrobot command{hint}")
+            args = service_argv(topology, host, service, "CONFIG", executable="netrobot")[2:]
+            try:
+                command.make_parser(click.Context(command, info_name=service.command,
+                                                  parent=root)).parse_args(args)
+            except click.UsageError as exc:
+                raise ConfigError(f"{where}: 'netrobot {service.command} "
+                                  f"{shlex.join(service.args)}': {exc.format_message()}") from None
 
 
 def _report(paths: Iterable[Path], what: str) -> None:
@@ -87,6 +114,7 @@ def render_command(topology_file: Path, output: Path, secrets_dir: Path | None,
     Existing files are replaced: they are derived from the topology.
     """
     topology = load_topology(topology_file)
+    check_service_commands(topology, topology_file)
     passwords = None
     if topology.security.auth:
         if secrets_dir is None:

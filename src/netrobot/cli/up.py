@@ -34,10 +34,12 @@ def up(topology_file: Path, host: str, state_dir: Path | None, config_dir: Path 
     running). Each service's output goes to STATE_DIR/logs/<service>.log; one line per
     start and exit is printed here.
     """
+    from netrobot.cli.deploy import check_service_commands
     from netrobot.deploy.supervisor import Event, Supervisor
     from netrobot.deploy.topology import load_topology
 
     topology = load_topology(topology_file)
+    check_service_commands(topology, topology_file)
     spec = topology.host(host)
     state_dir = state_dir or Path(".netrobot") / host
 
