@@ -60,8 +60,12 @@ def test_info_and_cat(tmp_path):
     by_topic = {c["topic"]: c for c in summary["channels"] if not c["invalid"]}
     assert by_topic["netrobot/t/perception/track/0"]["count"] == 10
     assert abs(by_topic["netrobot/t/perception/track/0"]["rate_hz"] - 10 / 3) < 0.01
+    track = by_topic["netrobot/t/perception/track/0"]
+    assert (track["schema"], track["schema_encoding"], track["message_encoding"]) == (
+        "netrobot.PersonTrack", "jsonschema", "json")
     table = CliRunner().invoke(cli, ["info", str(path)])
     assert "netrobot/t/perception/track/0" in table.output and "bad_json" in table.output
+    assert "schema encoding" in table.output and "jsonschema" in table.output
 
     lines = CliRunner().invoke(cli, ["cat", str(path), "--topics", "netrobot/t/*/track/1"]).output
     rows = [json.loads(line) for line in lines.splitlines()]

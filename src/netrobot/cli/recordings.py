@@ -193,12 +193,14 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
         f"[bold]invalid[/] {summary.invalid}"
     )
     table = Table(
-        "topic", "schema", "encoding", "count", "rate Hz", "gaps", "seq missing", "invalid"
+        "topic", "schema", "schema encoding", "message encoding", "count", "rate Hz", "gaps",
+        "seq missing", "invalid",
     )
     for ch in data["channels"]:
         table.add_row(
             ch["topic"],
             ch["schema"],
+            ch["schema_encoding"],
             ch["message_encoding"],
             str(ch["count"]),
             f"{ch['rate_hz']:.1f}",

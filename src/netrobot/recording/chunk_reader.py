@@ -29,6 +29,8 @@ class ChannelInfo(NamedTuple):
     message_encoding: str
     schema_name: str
     metadata: dict[str, str]
+    schema_encoding: str = ""
+    """How the schema is written (``jsonschema``, ``ros2msg``); "" without a schema."""
 
 
 class RawMessage(NamedTuple):
@@ -101,6 +103,7 @@ def iter_messages(
             c.message_encoding,
             summary.schemas[c.schema_id].name if c.schema_id else "",
             c.metadata,
+            summary.schemas[c.schema_id].encoding if c.schema_id else "",
         )
         for cid, c in summary.channels.items()
     }
@@ -131,6 +134,7 @@ def _heap_ordered(
                 channel.message_encoding,
                 schema.name if schema else "",
                 channel.metadata,
+                schema.encoding if schema else "",
             )
         if keep_topic(info.topic):
             yield RawMessage(

@@ -35,6 +35,10 @@ class RecordedMessage(RawMessage):
         return self.channel.schema_name
 
     @property
+    def schema_encoding(self) -> str:
+        return self.channel.schema_encoding
+
+    @property
     def metadata(self) -> dict[str, str]:
         return self.channel.metadata
 

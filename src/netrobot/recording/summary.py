@@ -21,6 +21,7 @@ class ChannelSummary:
     topic: str
     schema: str
     message_encoding: str
+    schema_encoding: str = ""
     count: int = 0
     first_ns: int = 0
     last_ns: int = 0
@@ -76,6 +77,7 @@ def summarize(paths: list[str | Path]) -> RecordingSummary:
                 msg.topic,
                 msg.schema_name,
                 msg.message_encoding,
+                msg.schema_encoding,
                 first_ns=msg.log_ns,
                 invalid=msg.invalid_reason,
             )
