@@ -23,5 +23,5 @@ def read_yaml(path: str | Path, type_: type[T], what: str) -> T:
         return msgspec.yaml.decode(path.read_bytes(), type=type_)
     except msgspec.ValidationError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-    except msgspec.DecodeError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    except msgspec.DecodeError as exc:  # the YAML parser's message spans lines
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None

@@ -43,12 +43,9 @@ def _clean(value: Any) -> Any:
 def _read(inputs: tuple[str, ...], scenario: str, progress: bool, stops: Any = None):
     from netrobot.learning.model import InputError, read_inputs
 
-    try:
-        data = read_inputs(inputs, scenario, stops=stops, progress=progress)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+    data = read_inputs(inputs, scenario, stops=stops, progress=progress)  # InputError: one line
     if not data.rows:
-        raise click.UsageError(f"no action pairs in {', '.join(inputs)}")
+        raise InputError(f"no action pairs in {', '.join(inputs)}")
     return data
 
 

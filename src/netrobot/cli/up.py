@@ -52,9 +52,9 @@ def up(topology_file: Path, host: str, state_dir: Path | None, config_dir: Path 
                             stop_timeout_s=stop_timeout, on_event=show)
     if not spec.services:
         click.echo(f"host {host} has no services in {topology_file}", err=True)
-    click.echo(f"supervising {len(spec.services)} services of {host} (site {topology.site}); "
-               f"logs in {supervisor.log_dir}", err=True)
-    with supervisor:
+    with supervisor:  # configs are checked first: a bad --config-dir is one line
+        click.echo(f"supervising {len(spec.services)} services of {host} (site "
+                   f"{topology.site}); logs in {supervisor.log_dir}", err=True)
         stop.wait()
         click.echo("stopping", err=True)
     click.echo("all services stopped", err=True)
