@@ -32,7 +32,7 @@ def test_object_arrays_are_refused_not_unpickled(tmp_path):
     save_model(tmp_path / "m", name="m", config={}, arrays={"x": np.zeros(2)})
     evil = {"x": np.array([object()], dtype=object)}
     np.savez(tmp_path / "m" / "arrays.npz", **evil)  # needs pickle to load
-    with pytest.raises(ModelError, match="arrays.npz: not a readable array file"):
+    with pytest.raises(ModelError, match=r"arrays\.npz: not a readable array file"):
         load_model(tmp_path / "m")
 
 

@@ -4,7 +4,14 @@ import math
 
 import pytest
 
-from netrobot.phones.clock import ClockOffsetEstimator
+from netrobot.phones.clock import (
+    IMPLAUSIBLE,
+    INCONSISTENT,
+    MAX_OFFSET_MS,
+    ClockOffsetEstimator,
+    refusal,
+    tap_refusal,
+)
 from netrobot.phones.ingest import (
     HTTP_STATUS,
     RejectError,
@@ -73,6 +80,32 @@ def test_inconsistent_exchanges_are_ignored():
     assert est.offset_ms is None and len(est) == 0
     assert est.add(0, 0, 6, 5) is not None  # -1 ms: clock granularity, kept as 0
     assert est.delay_ms == 0
+
+
+def test_an_offset_of_more_than_a_minute_is_refused():
+    est = ClockOffsetEstimator()
+    now = 1.7e12
+    assert est.add(now, now + 30_000, now + 30_001, now + 4) is not None  # 30 s: plausible
+    lie = 1e17  # "the year 3 million"
+    assert refusal(now, now - lie, now - lie + 1, now + 4) == IMPLAUSIBLE
+    assert est.add(now, now - lie, now - lie + 1, now + 4) is None
+    assert est.add(now, now + MAX_OFFSET_MS + 10, now + MAX_OFFSET_MS + 11, now + 4) is None
+    assert est.offset_ms == pytest.approx(30_000 - 1.5)  # the lies changed nothing
+    assert refusal(0, 10, 5, 20) == INCONSISTENT and refusal(0, 0, 6, 5) is None
+
+
+def test_taps_that_cannot_be_real_are_refused():
+    received = 1_700_000_000_000_000_000
+    second = 10**9
+    assert tap_refusal(received - 3 * second, received - second, received) is None
+    assert "longer than the longest utterance" in tap_refusal(
+        received - 600 * second, received, received)
+    assert "after it arrived" in tap_refusal(received + 100 * second, received + 101 * second,
+                                             received)
+    assert tap_refusal(received + 30 * second, received + 31 * second, received) is None
+    assert "before it arrived" in tap_refusal(received - 2 * 86400 * second,
+                                              received - 2 * 86400 * second + second, received)
+    assert tap_refusal(received - 3600 * second, received - 3590 * second, received) is None
 
 
 # -- registry ----------------------------------------------------------------------------
@@ -157,6 +190,10 @@ def device():
     return registry.register("phone-3", "customer", code="c")[0]
 
 
+RECEIVED_NS = 1_700_000_008_000_000_000
+"""When the server received ``good()`` (just after its tap ended, on the phone's clock)."""
+
+
 def good(**changes):
     obj = {"type": "utterance", "id": "2b1c1d0e-5a4f-4c1b-9d55-0a7f3b3f6a11",
            "tap_start_ms": 1_700_000_005_000.0, "tap_end_ms": 1_700_000_007_500,
@@ -176,7 +213,7 @@ def test_an_utterance_becomes_a_sample_on_the_server_clock(device):
     assert u.text == "do you have a cheaper one" and u.confidence == 0.82
     assert u.alternatives == ["do you have a cheap one"] and u.track_id is None
     # no offset known: phone times as they are; type and language may be left out
-    u = parse_utterance(good(type=..., language=...), device, None, 1)
+    u = parse_utterance(good(type=..., language=...), device, None, RECEIVED_NS)
     assert u.tap_start_ns == 1_700_000_005_000 * 10**6 and u.language == "en-US"
 
 
@@ -201,10 +238,12 @@ def test_an_utterance_becomes_a_sample_on_the_server_clock(device):
     ({"language": "english please"}, "malformed"),
     ({"type": "pong"}, "malformed"),
     ({"device_id": "phone-4"}, "forbidden"),
+    ({"tap_start_ms": 1_699_999_000_000}, "implausible_time"),  # a 17 minute tap
+    ({"tap_start_ms": 1e13, "tap_end_ms": 1e13}, "implausible_time"),  # the year 2286
 ])
 def test_bad_utterances_are_rejected_with_their_reason(device, changes, reason):
     with pytest.raises(RejectError) as err:
-        parse_utterance(good(**changes), device, 0.0, 1)
+        parse_utterance(good(**changes), device, 0.0, RECEIVED_NS)
     assert err.value.reason == reason
     assert err.value.status == HTTP_STATUS[reason]
     assert err.value.reply()["type"] == "error" and err.value.message
@@ -212,7 +251,7 @@ def test_bad_utterances_are_rejected_with_their_reason(device, changes, reason):
 
 def test_the_limits_are_inclusive(device):
     u = parse_utterance(good(text="x" * 2000, alternatives=["a"] * 10,
-                             tap_end_ms=1_700_000_005_000.0), device, 0.0, 1)
+                             tap_end_ms=1_700_000_005_000.0), device, 0.0, RECEIVED_NS)
     assert len(u.text) == 2000 and u.tap_end_ns == u.tap_start_ns
 
 

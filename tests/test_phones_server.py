@@ -267,10 +267,21 @@ def test_every_rejection_is_answered_counted_and_survived(shop):
             assert body["id"] == u["id"]
             await post(http, "/api/utterances", data=b"{" + b" " * 20000 + b"}", token=token,
                        status=413, reason="too_large")
-            await post(http, "/api/audio?id=a&tap_start_ms=1&tap_end_ms=2",
+            taps = f"tap_start_ms={u['tap_start_ms']}&tap_end_ms={u['tap_end_ms']}"
+            await post(http, f"/api/audio?id=a&{taps}",
                        data=b"\0" * (2 * 1024 * 1024 + 1), token=token,
                        headers={"Content-Type": "audio/wav"}, status=413, reason="too_large")
-            await post(http, "/api/audio?id=a&tap_start_ms=1&tap_end_ms=2", data=b"RIFF",
+            await post(http, "/api/audio?id=a&tap_start_ms=1&tap_end_ms=2",
+                       data=b"\0" * 100, token=token, headers={"Content-Type": "audio/wav"},
+                       status=422, reason="implausible_time")  # 1970: refused before the work
+            for bad in ({"tap_start_ms": u["tap_end_ms"] - 10 * 60_000},  # a 10 min tap
+                        {"tap_start_ms": u["tap_start_ms"] + 3600_000,  # an hour ahead
+                         "tap_end_ms": u["tap_end_ms"] + 3600_000},
+                        {"tap_start_ms": u["tap_start_ms"] - 3 * 86400_000,  # 3 days old
+                         "tap_end_ms": u["tap_end_ms"] - 3 * 86400_000}):
+                await post(http, "/api/utterances", data=_json({**u, **bad}), token=token,
+                           status=422, reason="implausible_time")
+            await post(http, f"/api/audio?id=a&{taps}", data=b"RIFF",
                        token=token, headers={"Content-Type": "audio/ogg"}, status=415,
                        reason="unsupported")
             await post(http, "/api/assign", json={"device_id": "phone-a", "track_id": 3},
@@ -319,6 +330,7 @@ def test_every_rejection_is_answered_counted_and_survived(shop):
     assert c["rejected.malformed"] == 2 + 6 + 6 + 1 + 7
     assert c["rejected.too_large"] == 3
     assert c["rejected.unsupported"] == 1
+    assert c["rejected.implausible_time"] == 4
     assert c["accepted"] == 2 and c.get("errors", 0) == 0
     wait_until(lambda: len(shop.utterances) == 2, what="the two good utterances")
     assert {x.utterance_id for x in shop.utterances} == {u["id"], good["id"]}

@@ -14,6 +14,7 @@ import msgspec
 
 from netrobot.errors import NetrobotError
 from netrobot.messages import AsrUtterance
+from netrobot.phones.clock import tap_refusal
 
 if TYPE_CHECKING:
     from netrobot.phones.registry import Device
@@ -24,6 +25,7 @@ HTTP_STATUS: dict[str, int] = {
     "forbidden": 403,
     "too_large": 413,
     "unsupported": 415,
+    "implausible_time": 422,
     "rate_limited": 429,
 }
 """Rejection reason -> HTTP status (docs/phones.md, "Errors")."""
@@ -140,8 +142,10 @@ def parse_utterance(
 ) -> AsrUtterance:
     """Check an utterance object and make the bus sample, times on the server clock.
 
-    ``offset_ms`` is phone minus server (None: no estimate, times are taken as they are).
-    ``track_id`` is left None: the association is the caller's.
+    ``offset_ms`` is phone minus server (None: no estimate, times are taken as they are);
+    a tap that cannot be real next to ``received_ns`` (server ns) is ``implausible_time``
+    (:func:`netrobot.phones.clock.tap_refusal`). ``track_id`` is left None: the association
+    is the caller's.
     """
     if not isinstance(obj, dict):
         raise RejectError("malformed", "an utterance is a JSON object")
@@ -178,6 +182,9 @@ def parse_utterance(
     end_ns = round((end - offset) * 1e6)
     if start_ns < 0:
         raise RejectError("malformed", "tap time before 1970 on the server clock", id=uid)
+    why = tap_refusal(start_ns, end_ns, received_ns)
+    if why is not None:
+        raise RejectError("implausible_time", why, id=uid)
     return AsrUtterance(
         stamp_ns=end_ns,
         frame_id="world",

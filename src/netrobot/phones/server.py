@@ -15,6 +15,7 @@ import contextlib
 import hmac
 import logging
 import math
+import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -25,12 +26,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import msgspec
 from aiohttp import WSCloseCode, WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 
 from netrobot.bus.pubsub import Counters
 from netrobot.errors import SampleError
 from netrobot.messages import AsrUtterance
 from netrobot.phones.clock import WINDOW as CLOCK_WINDOW
-from netrobot.phones.clock import ClockOffsetEstimator
+from netrobot.phones.clock import ClockOffsetEstimator, refusal
 from netrobot.phones.ingest import (
     RejectError,
     decode_json,
@@ -51,6 +53,8 @@ WEB_DIR = Path(__file__).parent / "web"
 WAV_TYPES = frozenset({"audio/wav", "audio/x-wav", "audio/wave", "audio/vnd.wave"})
 CLOSE_UNAUTHORISED = 4401
 CLOSE_FORBIDDEN = 4403
+CLOSE_REPLACED = 4409
+"""A newer connection of the same device took this one's place."""
 CLOSE_FLOOD = 4429
 HOLD_FOR_CLOCK_S = 1.5
 """A new phone's first utterances wait this long at most for its first pong (clock offset)."""
@@ -128,6 +132,28 @@ def _bearer(request: web.Request) -> str | None:
     return token.strip() if scheme.lower() == "bearer" and token.strip() else None
 
 
+class HttpErrorLog(logging.LoggerAdapter):
+    """aiohttp's server log: a request that is not valid HTTP (a bad request line, header or
+    chunk; a client gone mid-request) is one line (a warning at most) and counted as
+    ``rejected.bad_http``, not a traceback; any other failure keeps its traceback."""
+
+    def __init__(self, logger: logging.Logger, counters: Counters) -> None:
+        super().__init__(logger, {})
+        self.counters = counters
+
+    def log(self, level: int, msg: object, *args: object, exc_info: Any = None,
+            **kwargs: Any) -> None:
+        exc = exc_info if isinstance(exc_info, BaseException) else (
+            sys.exc_info()[1] if exc_info is True else None)
+        if isinstance(exc, HttpProcessingError | ConnectionError):
+            self.counters.incr("rejected.bad_http")
+            detail = " ".join(str(getattr(exc, "message", "") or exc).split())[:200]
+            super().log(min(level, logging.WARNING), "%s: %s", str(msg) % args,
+                        detail or type(exc).__name__)
+            return
+        super().log(level, msg, *args, exc_info=exc_info, **kwargs)
+
+
 class PhoneServer:
     """The server's state: registry, open sockets, per-address limits; :meth:`app` builds
     the aiohttp application."""
@@ -149,6 +175,12 @@ class PhoneServer:
         self.wall_ns = wall_ns
         self.web_dir = Path(config.web_dir) if config.web_dir else WEB_DIR
         self.sockets: set[_Socket] = set()
+        self._closing: set[asyncio.Task[Any]] = set()
+        self.http_log = HttpErrorLog(log, counters)
+        """aiohttp's server log for this app (:class:`HttpErrorLog`)."""
+        self._by_device: dict[str, _Socket] = {}
+        """One socket per device: a device's slot is its own, so no device or group of
+        enrolled devices can take the others' (at most one socket per registered device)."""
         self._addresses: OrderedDict[str, TokenBucket] = OrderedDict()
         self._asr_pool: ThreadPoolExecutor | None = None
         self._asr_queued = 0
@@ -191,8 +223,12 @@ class PhoneServer:
             response = self._reject_http(RejectError("too_large", exc.text or "body too large"))
         except web.HTTPException:
             raise
-        except (asyncio.CancelledError, ConnectionResetError):
+        except asyncio.CancelledError:
             raise
+        except ConnectionResetError:  # the client left mid-request: nobody to answer
+            self.counters.incr("disconnected")
+            log.info("phone client left during %s %s", request.method, request.path)
+            return web.Response(status=499)
         except Exception:
             self.counters.incr("errors")
             log.exception("phone server failed on %s %s", request.method, request.path)
@@ -412,15 +448,16 @@ class PhoneServer:
             code = CLOSE_UNAUTHORISED if exc.reason == "unauthorised" else CLOSE_FORBIDDEN
             await ws.close(code=code, message=exc.reason.encode())
             return ws
-        if len(self.sockets) >= self.config.max_connections:
-            exc = RejectError("rate_limited", "too many phones connected")
-            self._count(exc)
-            await self._send(ws, exc.reply())
-            await ws.close(code=CLOSE_FLOOD, message=b"rate_limited")
-            return ws
         sock = _Socket(ws, device)
+        old = self._by_device.get(device.device_id)
+        self._by_device[device.device_id] = sock
         self.sockets.add(sock)
         device.connections += 1
+        if old is not None:  # the phone reconnected, or opened the page again elsewhere
+            self.counters.incr("replaced")
+            closing = asyncio.create_task(old.ws.close(code=CLOSE_REPLACED, message=b"replaced"))
+            self._closing.add(closing)  # not awaited: a peer that never answers cannot stall
+            closing.add_done_callback(self._closing.discard)
         pinger = asyncio.create_task(self._ping_loop(sock))
         try:
             async for msg in ws:
@@ -444,6 +481,8 @@ class PhoneServer:
             if sock.release is not None:
                 sock.release.cancel()
             self.sockets.discard(sock)
+            if self._by_device.get(device.device_id) is sock:
+                del self._by_device[device.device_id]
             device.connections -= 1
             if not ws.closed:
                 await ws.close()
@@ -544,8 +583,9 @@ class PhoneServer:
         if t0 is None:
             self.counters.incr("pongs_unmatched")
             return
-        if sock.clock.add(t0, pong.t1, pong.t2, _server_ms(received_ns)) is None:
-            self.counters.incr("pongs_inconsistent")
+        t3 = _server_ms(received_ns)
+        if sock.clock.add(t0, pong.t1, pong.t2, t3) is None:
+            self.counters.incr(f"pongs_{refusal(t0, pong.t1, pong.t2, t3)}")
             return
         sock.device.offset_ms = sock.clock.offset_ms
         sock.device.delay_ms = sock.clock.delay_ms

@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import resource
 import secrets
 import ssl
 import threading
@@ -41,6 +42,18 @@ from netrobot.service import Service
 log = logging.getLogger(__name__)
 START_TIMEOUT_S = 10.0
 REFRESH_PERIOD_S = 1.0
+
+
+def _allow_open_files(wanted: int) -> None:
+    """Every connected phone holds a socket: let this process open that many files."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft == resource.RLIM_INFINITY or soft >= wanted:
+        return
+    target = wanted if hard == resource.RLIM_INFINITY else min(wanted, hard)
+    if target > soft:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+    if target < wanted:
+        log.warning("only %d open files allowed (hard limit): fewer phones can connect", hard)
 
 
 def generate_code() -> str:
@@ -70,7 +83,7 @@ class PhoneIngestConfig:
     register_burst: float = 10.0
     """... with this many at once."""
     max_devices: int = 1024
-    max_connections: int = 512
+    """Registered phones; each has one WebSocket slot (a new connection replaces its old)."""
     web_dir: Path | None = None
     """The phone page's files (default: ``netrobot/phones/web``)."""
 
@@ -85,7 +98,7 @@ class PhoneIngestConfig:
         if not 0 <= self.port <= 65535:
             raise ConfigError(f"port {self.port} is not a TCP port")
         for name in ("max_message_bytes", "rate_per_s", "max_audio_bytes", "ping_period_s",
-                     "register_rate_per_s", "max_devices", "max_connections"):
+                     "register_rate_per_s", "max_devices"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be positive")
         if self.register_burst < 1:
@@ -157,6 +170,7 @@ class PhoneIngestService(Service):
 
     # -- life cycle -----------------------------------------------------------------------
     def setup(self) -> None:
+        _allow_open_files(self.config.max_devices + 256)
         if self.associator is None:
             from netrobot.phones.association import SpeakerAssociator
 
@@ -220,7 +234,8 @@ class PhoneIngestService(Service):
     async def _start_site(self, context: ssl.SSLContext | None) -> None:
         assert self.server is not None
         self._runner = web.AppRunner(self.server.app(), access_log=None,
-                                     handle_signals=False, shutdown_timeout=2.0)
+                                     handle_signals=False, shutdown_timeout=2.0,
+                                     logger=self.server.http_log)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.config.host, self.config.port,
                            ssl_context=context)

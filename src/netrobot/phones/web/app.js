@@ -177,6 +177,11 @@
         forgetToken();
         return;
       }
+      if (event.code === 4409) {
+        // This phone connected again elsewhere (another tab): that connection has the slot.
+        showError("This phone is connected in another tab or window: reload here to use it.");
+        return;
+      }
       if (event.code === 4429) showError("Too many messages: the server closed the link.");
       scheduleReconnect();
     };
@@ -262,7 +267,8 @@
   }
 
   // Rejections that resending cannot fix: the utterance leaves the queue, marked failed.
-  var PERMANENT = { malformed: true, too_large: true, forbidden: true, unsupported: true };
+  var PERMANENT = { malformed: true, too_large: true, forbidden: true, unsupported: true,
+                    implausible_time: true };
 
   function onServerError(msg) {
     var text = (msg.reason || "error") + (msg.message ? ": " + msg.message : "");
