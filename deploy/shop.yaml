@@ -18,7 +18,7 @@ hosts:
       - {name: segments, command: segments, args: ["--model", "models/current"]}
       - {name: formations, command: formations, args: ["--model", "models/current"]}
       - {name: behave, command: behave, args: ["--model", "models/current"]}
-      - {name: phones, command: phones, args: ["--port", "8443"]}
+      - {name: phones, command: phones, args: ["--host", "0.0.0.0", "--port", "8443"]}
   sensors-1:
     address: 10.0.0.2
     services:

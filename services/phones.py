@@ -1,7 +1,7 @@
 """Phone ingestion service: the phone page, its WebSocket and HTTP API (same as
 ``netrobot phones``; docs/phones.md).
 
-    python services/phones.py --port 8443 --tls-cert shop.pem --tls-key shop.key
+    python services/phones.py --host 0.0.0.0 --port 8443 --tls-cert shop.pem --tls-key shop.key
 """
 
 from netrobot.cli.phones import phones

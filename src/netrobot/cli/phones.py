@@ -13,7 +13,8 @@ _file = click.Path(exists=True, dir_okay=False, path_type=Path)
 
 
 @click.command()
-@click.option("--host", default="0.0.0.0", show_default=True, help="Address to listen on.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to listen on; 0.0.0.0 for phones on the shop's network.")
 @click.option("--port", type=int, default=8080, show_default=True,
               help="TCP port (0: any free port).")
 @click.option("--enrol-code", default=None, envvar="NETROBOT_ENROL_CODE",

@@ -65,7 +65,8 @@ def generate_code() -> str:
 class PhoneIngestConfig:
     """Where the server listens, who may use it, and its limits."""
 
-    host: str = "0.0.0.0"
+    host: str = "127.0.0.1"
+    """Loopback unless told: ``0.0.0.0`` serves the phones on the shop's network."""
     port: int = 8080
     """0 picks a free port (see :attr:`PhoneIngestService.port`)."""
     enrol_code: str = field(default_factory=generate_code)
