@@ -1,6 +1,7 @@
 """Behaviour service: customer actions -> robot actions (same as ``netrobot behave``)."""
 
+from netrobot.cli import run
 from netrobot.cli.behaviour import behave
 
 if __name__ == "__main__":
-    behave(prog_name="behaviour")
+    run(behave, prog_name="behaviour")

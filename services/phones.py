@@ -4,7 +4,8 @@
     python services/phones.py --host 0.0.0.0 --port 8443 --tls-cert shop.pem --tls-key shop.key
 """
 
+from netrobot.cli import run
 from netrobot.cli.phones import phones
 
 if __name__ == "__main__":
-    phones(prog_name="phones")
+    run(phones, prog_name="phones")

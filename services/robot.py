@@ -3,7 +3,8 @@
     python services/robot.py --id robot-1 --scenario camera-shop -e tcp/10.0.0.1:7447
 """
 
+from netrobot.cli import run
 from netrobot.cli.robot import robot
 
 if __name__ == "__main__":
-    robot(prog_name="robot")
+    run(robot, prog_name="robot")

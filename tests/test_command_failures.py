@@ -75,3 +75,16 @@ def test_recover_hint_only_for_a_truncated_mcap(tmp_path):
     fixed = tmp_path / "fixed.mcap"
     assert CliRunner().invoke(cli, ["recover", str(truncated), "-o", str(fixed)]).exit_code == 0
     assert CliRunner().invoke(cli, ["info", str(fixed)]).exit_code == 0
+
+
+def test_a_corrupt_model_file_is_named(tmp_path):
+    from netrobot.learning.model_store import save_model
+
+    model = tmp_path / "model"
+    save_model(model, name="m", config={}, arrays={})
+    (model / "manifest.json").write_text('{"format": "netrobot-model/1", ')
+    proc = subprocess.run([*NETROBOT, "predict", "--model", str(model), "--input",
+                           str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    [line] = proc.stderr.splitlines()
+    assert line.startswith(f"error: {model / 'manifest.json'}: not valid JSON ("), line

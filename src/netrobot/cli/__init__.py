@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from typing import Any
 
 import click
 
@@ -48,13 +49,19 @@ for module in (recordings, live, sim, perception, phones, demo, learning, behavi
 
 
 def main() -> None:
-    """Console entry point: an expected failure is one clear line and exit code 2.
+    """Console entry point (``netrobot``, ``python -m netrobot``)."""
+    run(cli)
+
+
+def run(command: click.Command, **kwargs: Any) -> None:
+    """Run ``command`` as a program: an expected failure is one clear line and exit code 2.
 
     That is a netrobot error, a bad argument value (a missing file, an output that exists)
     or an operating-system error (a full disk); other usage errors get click's usage text.
+    ``services/*.py`` run their command through this too (``prog_name=...``).
     """
     try:
-        cli.main(standalone_mode=False)
+        command.main(standalone_mode=False, **kwargs)
     except click.exceptions.Abort:
         sys.exit(130)
     except click.BadParameter as exc:
