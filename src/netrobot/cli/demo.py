@@ -31,7 +31,7 @@ from pathlib import Path
 import click
 
 from netrobot.cli.options import console
-from netrobot.cli.paths import OutputDir, OutputFile
+from netrobot.cli.paths import OUTPUT_DIR, OUTPUT_FILE
 
 ROBOT_ID = "robot-1"
 SERVICES = ("recorder", "segmentation", "formation", "behaviour", "robot")
@@ -244,7 +244,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
 
 
 @click.command()
-@click.option("-o", "--output", type=OutputDir(), default=Path("recordings"),
+@click.option("-o", "--output", type=OUTPUT_DIR, default=Path("recordings"),
               show_default=True, help="Directory for the recording, logs and the plot.")
 @click.option("--customers", type=int, default=3, show_default=True,
               help="Customers the robot serves.")
@@ -255,7 +255,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--quick", is_flag=True,
               help="For CI: 1 customer, a small training set, a fast time scale.")
-@click.option("--plot", type=OutputFile(), default=None,
+@click.option("--plot", type=OUTPUT_FILE, default=None,
               help="Where to write the trajectory plot (default: in the run's directory).")
 def demo(output: Path, customers: int, interactions: int, speed: float, seed: int,
          quick: bool, plot: Path | None) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from netrobot.cli.paths import OutputDir
+from netrobot.cli.paths import OUTPUT_DIR
 from netrobot.deploy import render as rendering
 from netrobot.deploy import security, systemd
 from netrobot.deploy.commands import service_argv
@@ -22,7 +22,7 @@ topology_argument = click.argument(
     "topology_file", metavar="TOPOLOGY", type=click.Path(exists=True, dir_okay=False,
                                                          path_type=Path))
 output_option = click.option("-o", "--output", required=True,
-                             type=OutputDir(), help="Directory to write into (created).")
+                             type=OUTPUT_DIR, help="Directory to write into (created).")
 force_option = click.option("--force", is_flag=True, help="Replace files that already exist.")
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from netrobot.cli.paths import ModelOutput, OutputDir, OutputFile
+from netrobot.cli.paths import MODEL_OUTPUT, OUTPUT_DIR, OUTPUT_FILE_OR_STDOUT
 
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
 EVALUATED = {  # report name -> predictor factory name
@@ -139,7 +139,7 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
 
 @click.command()
 @_inputs
-@click.option("-o", "--output", type=ModelOutput(), required=True,
+@click.option("-o", "--output", type=MODEL_OUTPUT, required=True,
               help="Model directory to write, e.g. models/shopkeeper (a model there is "
                    "replaced).")
 @click.option("--predictor", type=click.Choice(PREDICTOR_CHOICES), default="improved",
@@ -198,7 +198,7 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, scenario: str, 
 @click.option("--predictor", "predictors", type=click.Choice(tuple(EVALUATED)), multiple=True,
               help="Models to compare (repeatable; default: all).")
 @_scenario
-@click.option("-o", "--output", type=OutputDir(),
+@click.option("-o", "--output", type=OUTPUT_DIR,
               help="Report directory: metrics.json and a formation confusion PNG per model.")
 @_progress
 def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], scenario: str,
@@ -241,7 +241,7 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
 @click.option("--input", "input_path", required=True,
               type=click.Path(exists=True, dir_okay=True, path_type=Path),
               help="Interactions to predict: a dataset .csv (or an .mcap recording).")
-@click.option("-o", "--output", type=OutputFile(allow_dash=True),
+@click.option("-o", "--output", type=OUTPUT_FILE_OR_STDOUT,
               default=Path("-"), show_default=True, help="JSON-lines file ('-': stdout).")
 @_scenario
 def predict(model_dir: Path, input_path: Path, output: Path, scenario: str) -> None:

@@ -3,6 +3,7 @@ output path fails before anything starts (:mod:`netrobot.files` has the checks).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,12 +13,13 @@ from netrobot.errors import PathError
 from netrobot.files import output_dir, output_file
 
 
-class OutputFile(click.ParamType):
-    """A file the command creates: it must not exist yet (``-`` is stdout with ``allow_dash``)."""
+class CheckedPath(click.ParamType):
+    """A path that ``check`` accepts (returning it) or refuses with a :class:`PathError`."""
 
-    name = "file"
-
-    def __init__(self, *, allow_dash: bool = False) -> None:
+    def __init__(self, check: Callable[[Path], Path], name: str, *,
+                 allow_dash: bool = False) -> None:
+        self.check = check
+        self.name = name
         self.allow_dash = allow_dash
 
     def convert(self, value: Any, param: click.Parameter | None,
@@ -26,49 +28,29 @@ class OutputFile(click.ParamType):
         if self.allow_dash and str(value) == "-":
             return path
         try:
-            return output_file(path)
+            return self.check(path)
         except PathError as exc:
             self.fail(str(exc), param, ctx)
 
 
-class OutputDir(click.ParamType):
-    """A directory the command writes into (made when missing; a file there is refused)."""
+def _model_output(path: Path) -> Path:
+    from netrobot.learning.model_store import check_model_output  # numpy: only when used
 
-    name = "directory"
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> Path:
-        try:
-            return output_dir(Path(value))
-        except PathError as exc:
-            self.fail(str(exc), param, ctx)
+    return check_model_output(path)
 
 
-class ModelOutput(click.ParamType):
-    """A model directory to write: new, or a model that the new one replaces."""
+def _recording_output(path: Path) -> Path:
+    from netrobot.recording.writer import check_output
 
-    name = "directory"
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> Path:
-        from netrobot.learning.model_store import check_model_output
-
-        try:
-            return check_model_output(Path(value))
-        except PathError as exc:
-            self.fail(str(exc), param, ctx)
+    return check_output(path)
 
 
-class RecordingOutput(click.ParamType):
-    """A new ``.mcap`` file, or a directory for timestamped recordings."""
-
-    name = "path"
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> Path:
-        from netrobot.recording.writer import check_output
-
-        try:
-            return check_output(Path(value))
-        except PathError as exc:
-            self.fail(str(exc), param, ctx)
+OUTPUT_FILE = CheckedPath(output_file, "file")
+"""A file the command creates: it must not exist yet."""
+OUTPUT_FILE_OR_STDOUT = CheckedPath(output_file, "file", allow_dash=True)
+OUTPUT_DIR = CheckedPath(output_dir, "directory")
+"""A directory the command writes into (made when missing; a file there is refused)."""
+MODEL_OUTPUT = CheckedPath(_model_output, "directory")
+"""A model directory to write: new, or a model that the new one replaces."""
+RECORDING_OUTPUT = CheckedPath(_recording_output, "path")
+"""A new ``.mcap`` file, or a directory for timestamped recordings."""

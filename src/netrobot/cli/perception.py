@@ -10,7 +10,7 @@ import msgspec
 from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
-from netrobot.cli.paths import OutputFile
+from netrobot.cli.paths import OUTPUT_FILE
 from netrobot.errors import ConfigError
 from netrobot.messages import PersonTrack
 from netrobot.sim.scenario import load_scenario
@@ -92,7 +92,7 @@ def kinect(index: int, sensor_id: str, settings: SessionSettings) -> None:
 @click.command("export-atc")
 @click.argument("files", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("-o", "--output", required=True, type=OutputFile(), help="The CSV to write.")
+@click.option("-o", "--output", required=True, type=OUTPUT_FILE, help="The CSV to write.")
 @click.option("--truth", is_flag=True, help="Export simulator ground truth instead of tracks.")
 def export_atc(files: tuple[Path, ...], output: Path, truth: bool) -> None:
     """Person tracks of recordings as ATC pedestrian-dataset CSV (time ms, id, x/y/z mm, ...)."""

@@ -15,7 +15,7 @@ from rich.table import Table
 from netrobot import codec
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import console, session_options, stop_event
-from netrobot.cli.paths import OutputFile, RecordingOutput
+from netrobot.cli.paths import OUTPUT_FILE, RECORDING_OUTPUT
 from netrobot.errors import RecordingError, SampleError
 from netrobot.recording.merge import DEFAULT_WINDOW_S, merge_files, sequence_gaps
 from netrobot.recording.player import Player, PlayOptions
@@ -42,7 +42,7 @@ files_argument = click.argument(
 @click.option(
     "-o",
     "--output",
-    type=RecordingOutput(),
+    type=RECORDING_OUTPUT,
     default=Path("recordings"),
     show_default=True,
     help="A .mcap file, or a directory for timestamped files.",
@@ -271,7 +271,7 @@ def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None) -> 
     "-o",
     "--output",
     required=True,
-    type=OutputFile(),
+    type=OUTPUT_FILE,
     help="Where to write the repaired recording (never overwritten).",
 )
 def recover(src: Path, output: Path) -> None:
@@ -289,7 +289,7 @@ def recover(src: Path, output: Path) -> None:
     "-o",
     "--output",
     required=True,
-    type=OutputFile(),
+    type=OUTPUT_FILE,
     help="The merged recording (never overwritten).",
 )
 @click.option(

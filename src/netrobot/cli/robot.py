@@ -8,7 +8,7 @@ import click
 
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
-from netrobot.cli.paths import OutputDir
+from netrobot.cli.paths import OUTPUT_DIR
 
 
 @click.command()
@@ -19,7 +19,7 @@ from netrobot.cli.paths import OutputDir
 @click.option("--espeak/--no-espeak", default=None,
               help="Synthesise speech with espeak-ng (default: when it is on PATH); WAVs "
                    "are written only with --wav-dir.")
-@click.option("--wav-dir", type=OutputDir(), default=None,
+@click.option("--wav-dir", type=OUTPUT_DIR, default=None,
               help="Directory for each utterance's WAV (needs espeak-ng).")
 @click.option("--speed", type=float, default=1.0, show_default=True,
               help="Controller seconds per wall-clock second (a faster simulated shop).")

@@ -8,7 +8,7 @@ import click
 
 from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import session_options, stop_event
-from netrobot.cli.paths import OutputFile
+from netrobot.cli.paths import OUTPUT_FILE
 from netrobot.recording.writer import check_output
 from netrobot.sim.scenario import builtin_scenarios, load_scenario
 
@@ -47,7 +47,7 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
 @click.option(
     "--plot",
     "plot_path",
-    type=OutputFile(),
+    type=OUTPUT_FILE,
     help="Also draw trajectories and stops over the floor plan to this PNG.",
 )
 @click.option("--live", is_flag=True, help="Publish on the bus instead of writing a file.")

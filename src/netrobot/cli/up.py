@@ -9,14 +9,14 @@ from pathlib import Path
 import click
 
 from netrobot.cli.options import stop_event
-from netrobot.cli.paths import OutputDir
+from netrobot.cli.paths import OUTPUT_DIR
 
 
 @click.command()
 @click.argument("topology_file", metavar="TOPOLOGY",
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--host", required=True, help="Which of the topology's hosts this machine is.")
-@click.option("--state-dir", type=OutputDir(), default=None,
+@click.option("--state-dir", type=OUTPUT_DIR, default=None,
               help="Where the Zenoh configs and logs/<service>.log go "
                    "[default: .netrobot/<host>].")
 @click.option("--config-dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
