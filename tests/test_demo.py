@@ -22,11 +22,12 @@ from netrobot.recording.reader import read_messages
 def test_quick_demo_serves_a_customer_records_and_plots(tmp_path):
     out, plot = tmp_path / "recordings", tmp_path / "demo.png"
     env = {**os.environ, "NETROBOT_CACHE": str(tmp_path / "cache"), "COLUMNS": "200"}
-    with PrivateNetwork() as net:
+    errors = tmp_path / "demo.stderr"
+    with PrivateNetwork() as net, errors.open("w") as stderr:
         proc = subprocess.Popen(
             net.argv([sys.executable, "-m", "netrobot", "demo", "--quick", "-o", str(out),
                       "--plot", str(plot)]),
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+            stdout=subprocess.PIPE, stderr=stderr, text=True, env=env)
         lines: list[str] = []
         reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
         reader.start()
@@ -34,13 +35,13 @@ def test_quick_demo_serves_a_customer_records_and_plots(tmp_path):
             wait_until(lambda: any("services up" in line for line in lines) or
                        proc.poll() is not None, timeout=240, what="the demo's services")
             _check_the_running_demos_bus(net)
-            _, err = proc.communicate(timeout=240)
+            proc.wait(timeout=240)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
         reader.join(timeout=10)
-    stdout = "".join(lines)
+    stdout, err = "".join(lines), errors.read_text()
     assert proc.returncode == 0, stdout[-3000:] + err[-3000:]
     # trained from scratch on the fresh cache, services up, a transcript of scenes
     assert "simulating 20 human-human interactions" in stdout
