@@ -17,7 +17,7 @@ It proves the bus contract from the outside, as a robot vendor would use it:
 
 Needs ``eclipse-zenoh`` (1.x) and ``jsonschema`` (>= 4.18, for ``referencing``)::
 
-    python examples/foreign_robot.py -e tcp/127.0.0.1:7447 --site shop1 --robot-id robot-1
+    python examples/foreign_robot.py -e tcp/127.0.0.1:7447 --site camera-shop --robot-id robot-1
 
 stdout gets one ``ready`` line once subscribed, then one ``action ...`` line per executed
 action; rejections and the final counts go to stderr. SIGINT/SIGTERM stop it cleanly.
@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT",
                    help="Endpoint to listen on (peer default: tcp/127.0.0.1:0).")
     p.add_argument("--mode", choices=("peer", "client"), default="peer")
-    p.add_argument("--site", default="shop1", help="Site: the second key chunk.")
+    p.add_argument("--site", default="camera-shop", help="Site: the second key chunk.")
     p.add_argument("--robot-id", default="robot-1")
     p.add_argument("--schemas", type=Path, default=DEFAULT_SCHEMAS,
                    help="Directory of netrobot's *.schema.json files.")

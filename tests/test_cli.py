@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 from helpers import wait_until
 from mcap_core import check_with_mcap_core
-from samples import EXAMPLES
+from samples import EXAMPLES, write_recording
 
 from netrobot import keys
 from netrobot.bus.local import loopback_endpoint
@@ -61,29 +61,8 @@ def test_only_simulation_commands_take_a_scenario(command):
     assert ("--scenario" in result.output) == (command in SIMULATION_ONLY), command
 
 
-def _write_recording(path, n=30):
-    track = EXAMPLES["netrobot.PersonTrack"]
-    from netrobot import codec
-
-    wire = codec.encode(track)
-    with RecordingWriter(path, site="t") as writer:
-        for i in range(n):
-            key = keys.key("perception", "track", i % 3, site="t")
-            writer.write(
-                to_entry(key, wire.payload, wire.encoding, None, 10**18 + i * 10**8),
-                10**18 + i * 10**8,
-            )
-        writer.write(
-            to_entry(
-                "netrobot/t/perception/track/9", b"{oops", wire.encoding, None, 10**18 + n * 10**8
-            ),
-            10**18 + n * 10**8,
-        )
-    return path
-
-
 def test_info_and_cat(tmp_path):
-    path = _write_recording(tmp_path / "r.mcap")
+    path = write_recording(tmp_path / "r.mcap")
     result = CliRunner().invoke(cli, ["info", str(path), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.output)
@@ -92,8 +71,12 @@ def test_info_and_cat(tmp_path):
     by_topic = {c["topic"]: c for c in summary["channels"] if not c["invalid"]}
     assert by_topic["netrobot/t/perception/track/0"]["count"] == 10
     assert abs(by_topic["netrobot/t/perception/track/0"]["rate_hz"] - 10 / 3) < 0.01
+    track = by_topic["netrobot/t/perception/track/0"]
+    assert (track["schema"], track["schema_encoding"], track["message_encoding"]) == (
+        "netrobot.PersonTrack", "jsonschema", "json")
     table = CliRunner().invoke(cli, ["info", str(path)])
     assert "netrobot/t/perception/track/0" in table.output and "bad_json" in table.output
+    assert "schema encoding" in table.output and "jsonschema" in table.output
 
     lines = CliRunner().invoke(cli, ["cat", str(path), "--topics", "netrobot/t/*/track/1"]).output
     rows = [json.loads(line) for line in lines.splitlines()]
@@ -126,9 +109,9 @@ def test_rotation_by_size_gives_files_that_merge_back(tmp_path):
 
 
 def test_recover_refuses_to_overwrite(tmp_path):
-    path = _write_recording(tmp_path / "r.mcap")
+    path = write_recording(tmp_path / "r.mcap")
     result = CliRunner().invoke(cli, ["recover", str(path), "-o", str(path)])
-    assert result.exit_code != 0 and "refusing to overwrite" in str(result.exception)
+    assert result.exit_code == 2 and "refusing to overwrite" in result.output
 
 
 def test_status_topics_and_echo_see_a_live_service(tmp_path):

@@ -5,11 +5,13 @@
    (``$NETROBOT_CACHE`` overrides) by scenario, count and seed.
 2. A :class:`~netrobot.learning.model.ShopkeeperModel` trained on them, cached by the
    content of the recording.
-3. Every service as its own process on loopback, explicit TCP endpoints on free ports (no
-   multicast): a Zenoh router, the recorder, segmentation, formations, behaviour and the
-   robot (``netrobot robot``: a simulated body without hardware), all given the site, and
-   the simulated shop with robot-served customers
-   (:class:`~netrobot.sim.robot_world.RobotWorld`, ``python -m netrobot.demo.world``).
+3. Every service as its own process on the machine's local bus (the embedded default,
+   :data:`~netrobot.bus.session.LOCAL_BUS`, loopback only, no multicast), so ``netrobot
+   echo``, ``topics``, ``status`` and ``view`` in another terminal see it with no flags:
+   the recorder, segmentation, formations, behaviour and the robot (``netrobot robot``: a
+   simulated body without hardware), all given the site as a site file, and the simulated
+   shop with robot-served customers (:class:`~netrobot.sim.robot_world.RobotWorld`,
+   ``python -m netrobot.demo.world``).
 4. A live transcript like the paper's Table I (per scene: the customer's speech and motion,
    the robot's speech and motion), everything recorded to ``recordings/``, and a plot of the
    trajectories.
@@ -31,6 +33,7 @@ from typing import TYPE_CHECKING
 import click
 
 from netrobot.cli.options import console
+from netrobot.cli.paths import OUTPUT_DIR, OUTPUT_FILE
 from netrobot.shop.site import Site, write_site
 
 if TYPE_CHECKING:
@@ -170,8 +173,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     from rich.markup import escape
     from rich.table import Table
 
-    from netrobot.bus.local import free_port, loopback_endpoint
-    from netrobot.bus.session import SessionSettings, open_session
+    from netrobot.bus.session import LOCAL_BUS, SessionSettings, open_session
     from netrobot.demo.transcript import Transcript
     from netrobot.sim.plot import plot_trajectories
     from netrobot.sim.robot_world import load_frames
@@ -187,20 +189,18 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     output.mkdir(parents=True, exist_ok=True)
     run_dir = output / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    hub = loopback_endpoint(free_port())
     # the services read the site as a deployment would: from a site file
     site_file = write_site(shop.site, run_dir / "site.yaml")
 
     def endpoints() -> list[str]:
-        return ["-e", hub, "-l", loopback_endpoint(free_port()), "--site", str(site_file)]
+        # no session flags: every process joins the local bus
+        return ["--site", str(site_file)]
 
     procs = Processes(run_dir)
     frames_path = run_dir / "frames.msgpack"
     rows: list = []
     transcript = Transcript()
     try:
-        procs.start("router", ["-m", "netrobot", "router", "-l", hub, "--site", site])
-        time.sleep(0.5)
         procs.start("recorder", ["-m", "netrobot", "record", "-o", str(output),
                                  *endpoints()])
         for name, command in (("segmentation", "segments"), ("formation", "formations"),
@@ -211,7 +211,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
         procs.start("robot", ["-m", "netrobot", "robot", "--model", str(model_dir),
                               "--speed", str(speed), "--id", ROBOT_ID, "--no-espeak",
                               *endpoints()])
-        with open_session(SessionSettings(connect=(hub,), site=site)) as session:
+        with open_session(SessionSettings(site=site)) as session:
             deadline = time.monotonic() + 60
             while not set(SERVICES) <= _alive(session, site):
                 procs.check()
@@ -219,7 +219,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
                     missing = set(SERVICES) - _alive(session, site)
                     raise click.ClickException(f"services did not start: {sorted(missing)}")
                 time.sleep(0.2)
-            echo(f"services up on {hub}: {', '.join(SERVICES)}")
+            echo(f"services up on the local bus {LOCAL_BUS}: {', '.join(SERVICES)}")
             table = Table(title=f"{customers} customer(s), the robot as shopkeeper",
                           show_lines=False)
             for col in ("t (s)", "customer: speech / motion", "robot: speech / motion"):
@@ -264,7 +264,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
 
 
 @click.command()
-@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("recordings"),
+@click.option("-o", "--output", type=OUTPUT_DIR, default=Path("recordings"),
               show_default=True, help="Directory for the recording, logs and the plot.")
 @click.option("--customers", type=int, default=3, show_default=True,
               help="Customers the robot serves.")
@@ -277,7 +277,7 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
               help="The simulated shop: a shipped scenario's name or a scenario file.")
 @click.option("--quick", is_flag=True,
               help="For CI: 1 customer, a small training set, a fast time scale.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+@click.option("--plot", type=OUTPUT_FILE, default=None,
               help="Where to write the trajectory plot (default: in the run's directory).")
 def demo(output: Path, customers: int, interactions: int, speed: float, seed: int, scenario: str,
          quick: bool, plot: Path | None) -> None:

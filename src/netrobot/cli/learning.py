@@ -17,6 +17,7 @@ from typing import Any
 import click
 
 from netrobot.cli.options import site_option
+from netrobot.cli.paths import MODEL_OUTPUT, OUTPUT_DIR, OUTPUT_FILE_OR_STDOUT
 from netrobot.keys import DEFAULT_SITE
 
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
@@ -44,12 +45,9 @@ def _clean(value: Any) -> Any:
 def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None):
     from netrobot.learning.model import InputError, read_inputs
 
-    try:
-        data = read_inputs(inputs, site, stops=stops, progress=progress)
-    except InputError as exc:
-        raise click.UsageError(str(exc)) from exc
+    data = read_inputs(inputs, site, stops=stops, progress=progress)  # InputError: one line
     if not data.rows:
-        raise click.UsageError(f"no action pairs in {', '.join(inputs)}")
+        raise InputError(f"no action pairs in {', '.join(inputs)}")
     return data
 
 
@@ -142,8 +140,9 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
 
 @click.command()
 @_inputs
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path),
-              required=True, help="Model directory to write, e.g. models/shopkeeper.")
+@click.option("-o", "--output", type=MODEL_OUTPUT, required=True,
+              help="Model directory to write, e.g. models/shopkeeper (a model there is "
+                   "replaced).")
 @click.option("--predictor", type=click.Choice(PREDICTOR_CHOICES), default="improved",
               show_default=True, help="Next-action model.")
 @_site
@@ -199,7 +198,7 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
 @click.option("--predictor", "predictors", type=click.Choice(tuple(EVALUATED)), multiple=True,
               help="Models to compare (repeatable; default: all).")
 @_site
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path),
+@click.option("-o", "--output", type=OUTPUT_DIR,
               help="Report directory: metrics.json and a formation confusion PNG per model.")
 @_progress
 def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], site: str,
@@ -242,7 +241,7 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
 @click.option("--input", "input_path", required=True,
               type=click.Path(exists=True, dir_okay=True, path_type=Path),
               help="Interactions to predict: a dataset .csv (or an .mcap recording).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", type=OUTPUT_FILE_OR_STDOUT,
               default=Path("-"), show_default=True, help="JSON-lines file ('-': stdout).")
 @site_option(default=None, help="The site of an MCAP input (default: the model's site): a "
              "shipped site's name or a site file.")

@@ -9,13 +9,14 @@ from pathlib import Path
 import click
 
 from netrobot.cli.options import stop_event
+from netrobot.cli.paths import OUTPUT_DIR
 
 
 @click.command()
 @click.argument("topology_file", metavar="TOPOLOGY",
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--host", required=True, help="Which of the topology's hosts this machine is.")
-@click.option("--state-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--state-dir", type=OUTPUT_DIR, default=None,
               help="Where the Zenoh configs and logs/<service>.log go "
                    "[default: .netrobot/<host>].")
 @click.option("--config-dir", type=click.Path(exists=True, file_okay=False, path_type=Path),
@@ -33,10 +34,12 @@ def up(topology_file: Path, host: str, state_dir: Path | None, config_dir: Path 
     running). Each service's output goes to STATE_DIR/logs/<service>.log; one line per
     start and exit is printed here.
     """
+    from netrobot.cli.deploy import check_service_commands
     from netrobot.deploy.supervisor import Event, Supervisor
     from netrobot.deploy.topology import load_topology
 
     topology = load_topology(topology_file)
+    check_service_commands(topology, topology_file)
     spec = topology.host(host)
     state_dir = state_dir or Path(".netrobot") / host
 
@@ -49,9 +52,9 @@ def up(topology_file: Path, host: str, state_dir: Path | None, config_dir: Path 
                             stop_timeout_s=stop_timeout, on_event=show)
     if not spec.services:
         click.echo(f"host {host} has no services in {topology_file}", err=True)
-    click.echo(f"supervising {len(spec.services)} services of {host} (site {topology.site_name}); "
-               f"logs in {supervisor.log_dir}", err=True)
-    with supervisor:
+    with supervisor:  # configs are checked first: a bad --config-dir is one line
+        click.echo(f"supervising {len(spec.services)} services of {host} (site "
+                   f"{topology.site_name}); logs in {supervisor.log_dir}", err=True)
         stop.wait()
         click.echo("stopping", err=True)
     click.echo("all services stopped", err=True)

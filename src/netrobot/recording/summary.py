@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from netrobot.errors import RecordingError
+from netrobot.files import recording_problem
 from netrobot.recording.reader import read_messages
 from netrobot.recording.recorder import DROPS_META, TOTALS_META
 
@@ -21,6 +21,7 @@ class ChannelSummary:
     topic: str
     schema: str
     message_encoding: str
+    schema_encoding: str = ""
     count: int = 0
     first_ns: int = 0
     last_ns: int = 0
@@ -51,7 +52,7 @@ def _metadata(path: Path) -> list[tuple[str, dict[str, str]]]:
         with open(path, "rb") as f:
             return [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
     except Exception as exc:  # mcap raises several unrelated types on damaged files
-        raise RecordingError(f"cannot read metadata of {path}: {exc}") from exc
+        raise recording_problem(path, exc) from exc
 
 
 def _gaps(times: list[int]) -> tuple[int, float]:
@@ -76,6 +77,7 @@ def summarize(paths: list[str | Path]) -> RecordingSummary:
                 msg.topic,
                 msg.schema_name,
                 msg.message_encoding,
+                msg.schema_encoding,
                 first_ns=msg.log_ns,
                 invalid=msg.invalid_reason,
             )
