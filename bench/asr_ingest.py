@@ -67,7 +67,8 @@ from netrobot.bus.local import local_peers
 from netrobot.bus.pubsub import RawSample, subscribe_raw
 from netrobot.errors import SampleError
 from netrobot.messages import AsrUtterance
-from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService
+from netrobot.phones.config import PhoneIngestConfig
+from netrobot.phones.service import PhoneIngestService
 
 SITE = "bench-asr"
 CODE = "bench-enrol-code"

@@ -366,3 +366,28 @@ def test_the_cli_announces_a_model(world, zenoh_peers):
     assert sample.version == model_version_of(world["b"])
     assert sample.uri == str(world["dir_b"].resolve())
     _ = (CustomerAction, RobotAction, ServiceHealth, UtteranceClusterAssignment)
+
+
+def test_the_rows_served_online_are_the_rows_trained_on_offline(world, zenoh_peers):
+    """Replayed through the behaviour service on the bus, every customer action gets exactly
+    the input row that training makes of the same recording (one builder for both)."""
+    from netrobot.learning.episodes import rows_from_recording
+    from netrobot.learning.model import inputs_only
+
+    model = world["a"]
+    offline = [inputs_only(r) for r in rows_from_recording(world["replay"], SHOP.site,
+                                                            stops=model.stops)]
+    player_peer, service_peer = zenoh_peers(2, site=SITE)
+    served: list = []
+    behaviour = BehaviourService(service_peer, model, track_kind="truth", site=SITE,
+                                 products=PRODUCTS, on_turn=lambda row, _: served.append(row))
+    with behaviour:
+        _await_subscribers(player_peer, SITE, ("truth", "track"), ("speech", "utterance"))
+        Player(player_peer, world["replay"], PlayOptions(rate=REPLAY_RATE)).run()
+        wait_until(lambda: behaviour.idle, what="the service done")
+    assert behaviour.counters["dropped"] == 0
+    assert len(offline) > 10 and len(served) == len(offline)
+    key = lambda r: (r.trial, r.index)  # noqa: E731
+    for online_row, offline_row in zip(sorted(served, key=key), sorted(offline, key=key),
+                                       strict=True):
+        assert online_row == offline_row

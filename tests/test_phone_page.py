@@ -22,7 +22,8 @@ from samples import EXAMPLES
 from netrobot import codec, keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.messages import AsrUtterance
-from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService
+from netrobot.phones.config import PhoneIngestConfig
+from netrobot.phones.service import PhoneIngestService
 from netrobot.recording.reader import read_messages
 from netrobot.recording.recorder import Recorder, RecorderConfig
 

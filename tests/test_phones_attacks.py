@@ -20,8 +20,9 @@ from test_phones_server import CODE, SITE, health, register, reply, run
 from netrobot import keys
 from netrobot.bus.pubsub import subscribe_samples
 from netrobot.phones.clock import MAX_OFFSET_MS
+from netrobot.phones.config import PhoneIngestConfig
 from netrobot.phones.server import CLOSE_REPLACED
-from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService
+from netrobot.phones.service import PhoneIngestService
 
 ATTACKERS = 500
 pytestmark = pytest.mark.timeout(180)

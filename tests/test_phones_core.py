@@ -13,8 +13,6 @@ from netrobot.phones.clock import (
     tap_refusal,
 )
 from netrobot.phones.ingest import (
-    HTTP_STATUS,
-    RejectError,
     decode_json,
     parse_assign,
     parse_pong,
@@ -22,6 +20,7 @@ from netrobot.phones.ingest import (
     parse_utterance,
 )
 from netrobot.phones.registry import DeviceRegistry, IdMemory, TokenBucket
+from netrobot.phones.rejection import HTTP_STATUS, RejectError
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -27,7 +27,8 @@ from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.errors import ConfigError
 from netrobot.messages import PersonTrack
-from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService
+from netrobot.phones.config import PhoneIngestConfig
+from netrobot.phones.service import PhoneIngestService
 
 SITE = "test"
 CODE = "open-sesame"

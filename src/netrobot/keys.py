@@ -40,6 +40,10 @@ KINDS: dict[tuple[str, str], str] = {
     ("truth", "event"): "netrobot.InteractionEvent",
 }
 
+TRACK_SOURCES = ("perception", "truth")
+"""The domains person tracks come from: the tracker (``perception/track``) or, in a
+simulation, the ground truth (``truth/track``, for ablations and scoring only)."""
+
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 

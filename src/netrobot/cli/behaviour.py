@@ -14,8 +14,6 @@ from netrobot.cli.options import session_options, stop_event
 from netrobot.errors import ConfigError
 from netrobot.shop.site import Site
 
-TRACK_KINDS = ("perception", "truth")
-
 
 def _model_option(required: bool):
     return click.option(
@@ -26,7 +24,7 @@ def _model_option(required: bool):
 
 
 tracks_option = click.option(
-    "--tracks", "track_kind", type=click.Choice(TRACK_KINDS), default="perception",
+    "--tracks", "track_kind", type=click.Choice(keys.TRACK_SOURCES), default="perception",
     show_default=True,
     help="Track source: the tracker, or the simulator's ground truth (for sim replays).")
 

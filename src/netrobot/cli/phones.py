@@ -33,7 +33,8 @@ def phones(host: str, port: int, enrol_code: str | None, admin_token: str | None
     on netrobot/<site>/speech/utterance/<device_id>. Browsers give speech recognition only
     to secure pages: use --tls-cert/--tls-key on a LAN, or open it on localhost.
     """
-    from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService, generate_code
+    from netrobot.phones.config import PhoneIngestConfig, generate_code
+    from netrobot.phones.service import PhoneIngestService
 
     config = PhoneIngestConfig(host=host, port=port, enrol_code=enrol_code or generate_code(),
                                admin_token=admin_token, tls_cert=tls_cert, tls_key=tls_key)

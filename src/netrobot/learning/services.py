@@ -84,9 +84,6 @@ from netrobot.service import Service
 
 log = logging.getLogger(__name__)
 
-TRACK_KINDS = ("perception", "truth")
-"""Where tracks come from: the tracker (``perception/track``) or, for simulator recordings,
-the ground truth (``truth/track``)."""
 KIND_OF_LABEL = {label: kind for kind, label in KIND_OF_TRUTH.items()}
 """Dataset formation label -> bus :data:`~netrobot.messages.FormationKind` (the inverse of
 :data:`~netrobot.learning.formations.KIND_OF_TRUTH`)."""
@@ -212,8 +209,9 @@ class ModelService(Service):
         return None if model is None else model.stops
 
     def _track_expr(self, track_kind: str) -> str:
-        if track_kind not in TRACK_KINDS:
-            raise ValueError(f"track_kind must be one of {TRACK_KINDS}, not {track_kind!r}")
+        if track_kind not in keys.TRACK_SOURCES:
+            raise ValueError(f"track_kind must be one of {keys.TRACK_SOURCES}, "
+                             f"not {track_kind!r}")
         return keys.kind_expr(track_kind, "track", site=self.site)
 
     def _good_track(self, sample: Any) -> bool:

@@ -12,23 +12,12 @@ from typing import TYPE_CHECKING, Any
 
 import msgspec
 
-from netrobot.errors import NetrobotError
 from netrobot.messages import AsrUtterance
 from netrobot.phones.clock import tap_refusal
+from netrobot.phones.rejection import RejectError
 
 if TYPE_CHECKING:
     from netrobot.phones.registry import Device
-
-HTTP_STATUS: dict[str, int] = {
-    "malformed": 400,
-    "unauthorised": 401,
-    "forbidden": 403,
-    "too_large": 413,
-    "unsupported": 415,
-    "implausible_time": 422,
-    "rate_limited": 429,
-}
-"""Rejection reason -> HTTP status (docs/phones.md, "Errors")."""
 
 MAX_TEXT_CHARS = 2000
 MAX_ALTERNATIVES = 10
@@ -39,29 +28,6 @@ MAX_PHONE_MS = 1e14
 
 _ID = re.compile(r"^[\x21-\x7e]{1,128}$")
 _LANGUAGE = re.compile(r"^[A-Za-z]{2,8}(-[A-Za-z0-9]{1,8}){0,4}$")
-
-
-class RejectError(NetrobotError):
-    """A message the server refuses: ``reason`` (a key of :data:`HTTP_STATUS`) and why.
-
-    ``id`` is the utterance id the rejection answers, when the message had a readable one.
-    """
-
-    def __init__(self, reason: str, message: str, *, id: str | None = None) -> None:
-        if reason not in HTTP_STATUS:
-            raise ValueError(f"unknown rejection reason {reason!r}")
-        self.reason = reason
-        self.message = message
-        self.id = id
-        super().__init__(f"{reason}: {message}")
-
-    @property
-    def status(self) -> int:
-        return HTTP_STATUS[self.reason]
-
-    def reply(self) -> dict[str, Any]:
-        """The error object sent back to the phone."""
-        return {"type": "error", "id": self.id, "reason": self.reason, "message": self.message}
 
 
 _decoder = msgspec.json.Decoder()

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from netrobot.phones.ingest import RejectError
+from netrobot.phones.rejection import RejectError
 
 DEVICE_ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 ROLES = ("customer", "shopkeeper")

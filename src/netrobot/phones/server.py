@@ -22,7 +22,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import msgspec
 from aiohttp import WSCloseCode, WSMsgType, web
@@ -33,8 +33,8 @@ from netrobot.errors import SampleError
 from netrobot.messages import AsrUtterance
 from netrobot.phones.clock import WINDOW as CLOCK_WINDOW
 from netrobot.phones.clock import ClockOffsetEstimator, refusal
+from netrobot.phones.config import PhoneIngestConfig
 from netrobot.phones.ingest import (
-    RejectError,
     decode_json,
     parse_assign,
     parse_pong,
@@ -43,9 +43,7 @@ from netrobot.phones.ingest import (
     readable_id,
 )
 from netrobot.phones.registry import Device, DeviceRegistry, TokenBucket
-
-if TYPE_CHECKING:
-    from netrobot.phones.service import PhoneIngestConfig
+from netrobot.phones.rejection import RejectError
 
 log = logging.getLogger(__name__)
 
