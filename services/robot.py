@@ -1,6 +1,6 @@
 """Robot client: robot actions in, robot state out (same as ``netrobot robot``).
 
-    python services/robot.py --id robot-1 --scenario camera-shop -e tcp/10.0.0.1:7447
+    python services/robot.py --id robot-1 --site camera-shop -e tcp/10.0.0.1:7447
 """
 
 from netrobot.cli import run

@@ -1,7 +1,9 @@
-"""Typed YAML files (scenarios, topologies): one way to read them, one kind of error."""
+"""Typed YAML files (sites, scenarios, topologies): one way to find and read them, one kind
+of error."""
 
 from __future__ import annotations
 
+import importlib.resources
 from pathlib import Path
 from typing import TypeVar
 
@@ -11,6 +13,20 @@ import msgspec.yaml
 from netrobot.errors import ConfigError
 
 T = TypeVar("T")
+
+
+def shipped_dir(folder: str) -> Path:
+    """Where the shipped YAML files of ``folder`` (``sites``, ``scenarios``) are: the copy
+    packaged in a wheel (``netrobot/_<folder>``), else the checkout's top-level folder."""
+    packaged = importlib.resources.files("netrobot") / f"_{folder}"
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[2] / folder
+
+
+def shipped_names(folder: str) -> list[str]:
+    """The names of the shipped YAML files of ``folder``."""
+    return sorted(p.stem for p in shipped_dir(folder).glob("*.yaml"))
 
 
 def read_yaml(path: str | Path, type_: type[T], what: str) -> T:

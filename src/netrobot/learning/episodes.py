@@ -40,7 +40,6 @@ recording is turned into exactly the rows of the real camera-shop dataset:
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,7 +58,7 @@ from netrobot.learning.formations import (
     FormationConfig,
     Pose,
 )
-from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles
+from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles, nearest
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
@@ -222,12 +221,7 @@ def stops_by_role(episode: Episode) -> dict[str, np.ndarray]:
 def _active(tracks: Sequence[Track], t: float, near: Pose | None = None) -> Pose | None:
     """The pose of the role's person present at ``t``; with several, the one nearest
     ``near`` (the other party), since that is who the interaction is with."""
-    poses = [p for p in (tr.pose_at(t) for tr in tracks) if p is not None]
-    if not poses:
-        return None
-    if near is None or len(poses) == 1:
-        return poses[0]
-    return min(poses, key=lambda p: math.hypot(p.x - near.x, p.y - near.y))
+    return nearest([p for p in (tr.pose_at(t) for tr in tracks) if p is not None], near)
 
 
 class FormationTimeline:

@@ -28,9 +28,9 @@ Around it:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Protocol, TypeVar
 
 from netrobot.geometry import Pose
 from netrobot.learning.features import TrialHistory
@@ -107,8 +107,17 @@ class Seen:
                    heading, track.agent_id)
 
 
-def nearest(candidates: list[Seen], near: Seen | None) -> Seen | None:
-    """The candidate nearest ``near`` (the first when ``near`` is unknown)."""
+class _Located(Protocol):
+    x: float
+    y: float
+
+
+L = TypeVar("L", bound=_Located)
+
+
+def nearest(candidates: Sequence[L], near: _Located | None) -> L | None:
+    """The candidate nearest ``near`` (the first when ``near`` is unknown): of several people
+    of one role, the one the other party is with."""
     if not candidates:
         return None
     if near is None or len(candidates) == 1:

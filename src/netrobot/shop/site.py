@@ -14,7 +14,6 @@ every key (``netrobot/<site>/...``).
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import os
 from pathlib import Path
@@ -26,7 +25,7 @@ import msgspec.yaml
 from netrobot.errors import ConfigError, KeyExprError
 from netrobot.geometry import XY
 from netrobot.keys import check_chunk
-from netrobot.yamlfile import read_yaml
+from netrobot.yamlfile import read_yaml, shipped_dir, shipped_names
 
 
 class _Spec(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -236,14 +235,11 @@ def check_site(site: Site, origin: str = "site") -> Site:
 
 def site_dir() -> Path:
     """Shipped sites: packaged copy in a wheel, ``sites/`` in a checkout."""
-    packaged = importlib.resources.files("netrobot") / "_sites"
-    if packaged.is_dir():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[3] / "sites"
+    return shipped_dir("sites")
 
 
 def builtin_sites() -> list[str]:
-    return sorted(p.stem for p in site_dir().glob("*.yaml"))
+    return shipped_names("sites")
 
 
 def is_site_file(name_or_path: str | Path) -> bool:

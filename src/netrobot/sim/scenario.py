@@ -9,7 +9,6 @@ sensors) and adds what only a simulation has: how customers and shopkeepers beha
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import string
 from collections.abc import Sequence
@@ -19,7 +18,7 @@ import msgspec
 
 from netrobot.errors import ConfigError
 from netrobot.shop.site import Site, check_site, load_site
-from netrobot.yamlfile import read_yaml
+from netrobot.yamlfile import read_yaml, shipped_dir, shipped_names
 
 
 class _Spec(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -181,14 +180,11 @@ def check(scenario: Scenario, origin: str = "scenario") -> Scenario:
 
 def scenario_dir() -> Path:
     """Shipped scenarios: packaged copy in a wheel, ``scenarios/`` in a checkout."""
-    packaged = importlib.resources.files("netrobot") / "_scenarios"
-    if packaged.is_dir():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[3] / "scenarios"
+    return shipped_dir("scenarios")
 
 
 def builtin_scenarios() -> list[str]:
-    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+    return shipped_names("scenarios")
 
 
 def _site_of(spec: ScenarioFile, path: Path) -> Site:
