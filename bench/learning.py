@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from netrobot import codec
+from netrobot.geometry import Pose
 from netrobot.learning.baselines import (
     FaithfulPredictor,
     MajorityPredictor,
@@ -50,7 +51,7 @@ from netrobot.learning.baselines import (
 )
 from netrobot.learning.episodes import read_episode, rows_from_episode
 from netrobot.learning.evaluation import cross_validate, sklearn_models
-from netrobot.learning.formations import KIND_OF_TRUTH, FormationClassifier, Pose
+from netrobot.learning.formations import KIND_OF_TRUTH, FormationClassifier
 from netrobot.learning.labelers import ClustererLabeler
 from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import ActionPair, read_interactions_csv

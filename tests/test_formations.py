@@ -7,6 +7,7 @@ import math
 import pytest
 
 from netrobot import codec
+from netrobot.geometry import Pose
 from netrobot.learning.episodes import read_episode
 from netrobot.learning.formations import (
     FACE_TO_FACE,
@@ -16,7 +17,6 @@ from netrobot.learning.formations import (
     Formation,
     FormationClassifier,
     FormationConfig,
-    Pose,
 )
 from netrobot.messages import FormationState, PersonTrack
 from netrobot.recording.reader import read_messages

@@ -50,13 +50,13 @@ import numpy as np
 from tqdm import tqdm
 
 from netrobot import codec
+from netrobot.geometry import Pose
 from netrobot.keys import ROOT
 from netrobot.learning.formations import (
     NO_FORMATION,
     WAITING,
     Formation,
     FormationConfig,
-    Pose,
 )
 from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles, nearest
 from netrobot.learning.rows import NONE, ActionPair

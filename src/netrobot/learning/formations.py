@@ -26,6 +26,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 
+from netrobot.geometry import Pose
 from netrobot.learning.rows import NONE
 
 PRESENT = "PRESENT_X"
@@ -53,15 +54,6 @@ class FormationConfig:
 
     def to_config(self) -> dict[str, float]:
         return asdict(self)
-
-
-@dataclass(frozen=True, slots=True)
-class Pose:
-    """A person on the floor: position (m) and heading (rad, counter-clockwise from +x)."""
-
-    x: float
-    y: float
-    heading: float
 
 
 @dataclass(frozen=True, slots=True)
