@@ -598,29 +598,20 @@ def _ten_walkers(t: float) -> list[Body]:
 
 
 @pytest.mark.parametrize("sensors", [SIX_SENSORS, TWELVE_SENSORS], ids=["6", "12"])
-def test_update_cost_with_ten_people(sensors, capsys):
+def test_ten_people_whether_fed_per_time_step_or_per_sensor(sensors):
+    """Ten walkers are ten confirmed tracks whether each sensor's detections come as their
+    own update or all of a time step's in one (what it costs is bench/tracking.py's job)."""
     rng = np.random.default_rng(0)
     frames = [sense(_ten_walkers(n * DT), n * DT, rng, sensors=sensors) for n in range(300)]
     for per_sensor in (False, True):
         tracker = Tracker()
-        costs, calls = [], 0
         for n, seen in enumerate(frames):
-            t0 = time.perf_counter()
             if per_sensor:
                 for ds in seen.values():
                     out = tracker.update(ds, stamp(n * DT))
-                    calls += 1
             else:
                 out = tracker.update(flat(seen), stamp(n * DT))
-                calls += 1
-            costs.append(time.perf_counter() - t0)
         assert len([t for t in out if t.state == "confirmed"]) == 10
-        ms = 1e3 * float(np.median(costs[30:]))
-        with capsys.disabled():
-            mode = "one call per sensor" if per_sensor else "one call per time step"
-            print(f"\n10 people, {len(sensors)} sensors, {mode}: {ms:.3f} ms per frame "
-                  f"({1e3 * sum(costs) / calls:.3f} ms per call)")
-        assert ms < (10.0 if per_sensor else 3.0)  # generous: shared CI machines
 
 
 def test_gtsam_smoother_matches_the_kalman_filter_and_smooths_with_lag():
