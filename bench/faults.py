@@ -17,10 +17,11 @@ router keeps intruders out (issue 8).
   buffers saved). Needs root and iproute2; otherwise these are null with ``skipped``.
 - ``unauthorised_accepted``: a secured site on loopback (mutual TLS, passwords,
   default-deny ACL) attacked with a wrong password, an unknown user, another host's
-  password, plain TCP, no client certificate, another CA's certificate and a put outside
-  the ACL; marked samples that reached a trusted observer, summed (per attack beside it).
-  The baseline in the same run: ``authorised_accepted``, the robot's allowed put, must get
-  through.
+  password, plain TCP, no client certificate, another CA's certificate, a put on the
+  tracker's keys, and the robot host's liveliness token and health as the hub's recorder;
+  marked samples (and tokens) that reached a trusted observer, summed (per attack beside
+  it). The baseline in the same run: ``authorised_accepted``, the robot's allowed puts and
+  its own service's token, must get through.
 
 Bar: recoveries <= 5 s, ``lost_samples`` = 0, ``unauthorised_accepted`` = 0. The last stdout
 line is one JSON object; progress goes to stderr.

@@ -37,11 +37,12 @@ hosts:
       - {name: buffer, command: record,
          args: ["-o", "recordings/robot", "netrobot/camera-shop/robot/**"]}
       - {name: robot, command: robot, args: ["--id", "robot-1"]}
+# A host listed here may put only on its own services' keys (the detector's host on
+# perception/detections/kinect-1, the robot's on robot/state/robot-1, each service on its
+# own liveliness and health keys: see deploy/README.md) and read what it subscribes.
 acl:
   sensors-1:
-    put: ["perception/**"]
     subscribe: ["perception/**"]
   robot:
-    put: ["robot/state/robot-1"]
     subscribe: ["behaviour/action/robot-1", "perception/**", "behaviour/customer_action/**",
                 "robot/**"]

@@ -7,7 +7,8 @@ from netrobot import messages as m
 from netrobot.recording.channels import to_entry
 from netrobot.recording.writer import RecordingWriter
 
-HEADER = {"stamp_ns": 1_700_000_000_000_000_000, "frame_id": "world", "source": "test-1", "seq": 7}
+T0 = 1_700_000_000_000_000_000
+HEADER = {"stamp_ns": T0, "frame_id": "world", "source": "test-1", "seq": 7}
 SHELF = m.Location(name="sony", x=1.0, y=2.5)
 
 EXAMPLES: dict[str, m.Sample] = {
@@ -46,8 +47,8 @@ EXAMPLES: dict[str, m.Sample] = {
             utterance_id="u-1",
             device_id="phone-3",
             speaker_role="customer",
-            tap_start_ns=1,
-            tap_end_ns=2,
+            tap_start_ns=T0 - 2_000_000_000,
+            tap_end_ns=T0,
             text="how much is this",
             confidence=0.8,
             language="en-US",
@@ -70,7 +71,7 @@ EXAMPLES: dict[str, m.Sample] = {
             role="customer",
             motion="stopped",
             event="start",
-            start_ns=1,
+            start_ns=T0,
             x=1.0,
             y=2.0,
             stop_location="sony",
@@ -80,7 +81,7 @@ EXAMPLES: dict[str, m.Sample] = {
             formation_id="f-1",
             kind="present_object",
             participants=[17, 3],
-            since_ns=1,
+            since_ns=T0,
             target=SHELF,
         ),
         m.UtteranceClusterAssignment(
@@ -131,7 +132,7 @@ EXAMPLES: dict[str, m.Sample] = {
             **HEADER,
             model_name="predictor",
             version="v1",
-            created_ns=1,
+            created_ns=T0,
             uri="file:///tmp/model",
             trained_on=["a.mcap"],
             metrics={"acc": 0.6},
@@ -139,7 +140,7 @@ EXAMPLES: dict[str, m.Sample] = {
         m.TrueUtterance(**HEADER, utterance_id="u-1", interaction_id="i-1", speaker_track_id=17,
                         role="customer", true_text="can it shoot video",
                         recognised_text="can it should video", outcome="minor",
-                        intent="ask_video", start_ns=1, end_ns=2, product="sony"),
+                        intent="ask_video", start_ns=T0 - 2_000_000_000, end_ns=T0, product="sony"),
         m.InteractionEvent(**HEADER, interaction_id="i-1", track_id=17, role="customer",
                            event="motion_start", place_from="door", place_to="sony",
                            shopkeeper_style="proactive"),

@@ -60,9 +60,12 @@ def test_units_run_the_service_commands_with_backoff(shop, files):
             argv = exec_start(text)
             config = "router.json5" if service.command == "router" else "client.json5"
             mode = "router" if service.command == "router" else "client"
+            # every service runs as <host>.<name>: the ACL ties its token and health to it
+            named = ([] if service.command in ("router", "kinect")
+                     else ["--instance", f"{host}.{service.name}"])
             assert argv == ["/usr/bin/env", "netrobot", service.command,
                             "--config", f"/etc/netrobot/{host}/{config}", "--mode", mode,
-                            "--site", "camera-shop", *service.args]
+                            "--site", "camera-shop", *named, *service.args]
             assert unit_value(text, "Restart") == ["always"]
             assert unit_value(text, "RestartSec") == ["1s"]
             assert unit_value(text, "RestartSteps") == ["5"]
@@ -159,19 +162,33 @@ def test_router_config_listens_with_tls_users_and_acl(files):
     acl = conf["access_control"]
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
-    assert rules["robot-put"]["key_exprs"] == ["netrobot/camera-shop/robot/state/robot-1"]
+    # each restricted host puts only on its own services' keys, tokens and health
+    assert rules["robot-put"]["key_exprs"] == [f"netrobot/camera-shop/{k}" for k in (
+        "robot/state/robot-1", "system/alive/recorder/robot.buffer",
+        "system/alive/robot/robot.robot", "system/health/robot.buffer",
+        "system/health/robot.robot")]
     assert rules["robot-put"]["flows"] == ["ingress"]
-    assert "put" in rules["robot-put"]["messages"]
+    assert {"put", "liveliness_token"} <= set(rules["robot-put"]["messages"])
+    assert rules["sensors-1-put"]["key_exprs"] == [f"netrobot/camera-shop/{k}" for k in (
+        "perception/depth/kinect-1", "perception/detections/kinect-1",
+        "system/alive/detector/sensors-1.detect-1", "system/alive/recorder/sensors-1.buffer",
+        "system/health/sensors-1.buffer", "system/health/sensors-1.detect-1")]
     assert rules["robot-subscribe"]["key_exprs"] == [
         "netrobot/camera-shop/behaviour/action/robot-1",
         "netrobot/camera-shop/behaviour/customer_action/**",
         "netrobot/camera-shop/perception/**", "netrobot/camera-shop/robot/**"]
-    assert rules["system"]["key_exprs"] == ["netrobot/camera-shop/system/**"]
-    assert {"liveliness_token", "liveliness_query", "put", "declare_subscriber"} <= set(
-        rules["system"]["messages"])
+    # everyone reads system/** (netrobot status), nobody writes it there
+    assert rules["system-read"]["key_exprs"] == ["netrobot/camera-shop/system/**"]
+    assert rules["system-read"]["flows"] == ["ingress"]
+    assert {"liveliness_query", "declare_liveliness_subscriber", "declare_subscriber"} <= set(
+        rules["system-read"]["messages"]) and "put" not in rules["system-read"]["messages"]
+    assert rules["system-delivered"]["flows"] == ["egress"]
+    assert {"liveliness_token", "put"} <= set(rules["system-delivered"]["messages"])
     policies = {p["id"]: p for p in acl["policies"]}
     assert policies["unrestricted"]["subjects"] == ["compute"]
-    assert "system" in policies["robot"]["rules"] and "system" in policies["sensors-1"]["rules"]
+    for host in ("robot", "sensors-1"):
+        assert {"system-read", "system-delivered", f"{host}-put"} <= set(
+            policies[host]["rules"])
     subjects = {s["id"]: s for s in acl["subjects"]}
     assert subjects["robot"] == {"id": "robot", "usernames": ["robot"],
                                  "cert_common_names": ["robot"]}
@@ -216,6 +233,35 @@ def test_without_security_plain_tcp_and_no_secrets_needed():
     assert render.router_config(loopback)["listen"]["endpoints"] == ["tcp/127.0.0.1:7447"]
 
 
+def test_acl_put_keys_may_not_take_another_hosts_service_or_system_keys():
+    services = [{"name": "router", "command": "router"},
+                {"name": "tracker", "command": "track"}]
+    hosts = {"a": {"address": "10.0.0.1", "services": services},
+             "b": {"address": "10.0.0.2",
+                   "services": [{"name": "d", "command": "detect", "args": ["--sensor", "k1"]}]}}
+    for put, clash in ((["perception/**"], "perception/track/\\*.*compute|a/tracker"),
+                       (["perception/track/9"], "a/tracker"),
+                       (["system/alive/recorder/central"], "liveliness and health")):
+        topo = small(hosts=hosts, security={"auth": True}, acl={"b": {"put": put}})
+        with pytest.raises(ConfigError, match=clash):
+            render.router_config(topo)
+    ok = small(hosts=hosts, security={"auth": True}, acl={"b": {"put": ["speech/utterance/x"]}})
+    rules = {r["id"]: r for r in render.router_config(ok)["access_control"]["rules"]}
+    assert rules["b-put"]["key_exprs"] == [f"netrobot/s/{k}" for k in (
+        "perception/detections/k1", "speech/utterance/x", "system/alive/detector/b.d",
+        "system/health/b.d")]
+
+
+def test_a_service_without_the_option_naming_its_keys_is_a_config_error():
+    hosts = {"a": {"address": "10.0.0.1", "services": [{"name": "router", "command": "router"}]},
+             "b": {"address": "10.0.0.2", "services": [{"name": "d", "command": "detect"}]}}
+    with pytest.raises(ConfigError, match="b/d: detect needs --sensor"):
+        render.router_config(small(hosts=hosts, security={"auth": True}, acl={"b": {}}))
+    hosts["b"]["services"] = [{"name": "x", "command": "mystery"}]
+    with pytest.raises(ConfigError, match="'mystery' has no manifest"):
+        render.router_config(small(hosts=hosts, security={"auth": True}, acl={"b": {}}))
+
+
 def test_acl_keys_must_be_key_expressions():
     topo = small(security={"auth": True}, acl={"a": {"put": ["perception/a**"]}})
     with pytest.raises(ConfigError, match="'perception/a\\*\\*' is not a valid key"):
@@ -229,7 +275,8 @@ def test_unit_quoting_env_restart_and_layout_options():
                                 executable="/opt/netrobot/bin/python -m netrobot")
     assert exec_start(text) == ["/opt/netrobot/bin/python", "-m", "netrobot", "record",
                                 "--config", "/opt/cfg/a/client.json5", "--mode", "client",
-                                "--site", "s", "-o", "my recs/100%", "$HOME"]
+                                "--site", "s", "--instance", "a.once", "-o", "my recs/100%",
+                                "$HOME"]
     assert '"-o"' not in text and '"my recs/100%%"' in text and "$$HOME" in text
     assert unit_value(text, "Environment") == ['A=1', '"B=two words"', "PYTHONUNBUFFERED=1"]
     assert unit_value(text, "Restart") == ["on-failure"]

@@ -34,21 +34,30 @@ SITE = "sec"
 
 
 def topology_for(tmp: Path, port: int) -> Topology:
-    """Three hosts on loopback: hub (router, unrestricted), sensors and robot (restricted)."""
+    """Three hosts on loopback: hub (router, recorder, tracker; unrestricted), sensors (a
+    Kinect and its detector) and robot (the robot client), restricted to their services'
+    keys."""
     return check(msgspec.convert({
         "site": SITE, "router": "hub",
         "security": {"tls": True, "auth": True, "certs_dir": str(tmp / "certs"),
                      "secrets_dir": str(tmp / "secrets")},
         "hosts": {
             "hub": {"address": "127.0.0.1", "port": port,
-                    "services": [{"name": "router", "command": "router"}]},
-            "sensors": {"address": "127.0.0.1"},
-            "robot": {"address": "127.0.0.1"},
+                    "services": [{"name": "router", "command": "router"},
+                                 {"name": "recorder", "command": "record"},
+                                 {"name": "tracker", "command": "track"}]},
+            "sensors": {"address": "127.0.0.1",
+                        "services": [{"name": "kinect-1", "command": "kinect",
+                                      "args": ["--sensor", "kinect-1"]},
+                                     {"name": "detect-1", "command": "detect",
+                                      "args": ["--sensor", "kinect-1"]}]},
+            "robot": {"address": "127.0.0.1",
+                      "services": [{"name": "robot", "command": "robot",
+                                    "args": ["--id", "robot-1"]}]},
         },
         "acl": {
-            "sensors": {"put": ["perception/**"], "subscribe": ["perception/**"]},
-            "robot": {"put": ["robot/state/robot-1"],
-                      "subscribe": ["behaviour/action/robot-1", "perception/**"]},
+            "sensors": {"subscribe": ["perception/**"]},
+            "robot": {"subscribe": ["behaviour/action/robot-1", "perception/**"]},
         },
     }, Topology))
 
@@ -156,33 +165,93 @@ def test_authorised_clients_exchange_samples_and_see_each_other(site):
         subscribe_samples(hub, f"netrobot/{SITE}/**", lambda k, s: at_hub.append(k))
         subscribe_samples(robot, keys.kind_expr("perception", "track", site=SITE),
                           lambda k, s: at_robot.append(k))
-        track = SamplePublisher(sensors, keys.key("perception", "track", 1, site=SITE),
+        detections = SamplePublisher(sensors, keys.key("perception", "detections", "kinect-1",
+                                                       site=SITE),
+                                     "netrobot.PersonDetections", source="detect-1")
+        track = SamplePublisher(hub, keys.key("perception", "track", 1, site=SITE),
                                 "netrobot.PersonTrack", source="tracker")
         state = SamplePublisher(robot, keys.key("robot", "state", "robot-1", site=SITE),
                                 "netrobot.RobotState", source="robot-1")
 
         def delivered() -> bool:
+            detections.put(msgspec.structs.replace(EXAMPLES["netrobot.PersonDetections"],
+                                                   sensor_id="kinect-1"))
             track.put(EXAMPLES["netrobot.PersonTrack"])
             state.put(EXAMPLES["netrobot.RobotState"])
-            return bool(at_robot) and f"netrobot/{SITE}/robot/state/robot-1" in at_hub
+            return (bool(at_robot) and f"netrobot/{SITE}/robot/state/robot-1" in at_hub
+                    and f"netrobot/{SITE}/perception/detections/kinect-1" in at_hub)
 
         wait_until(delivered, timeout=10, what="allowed samples through the secure router")
-        assert f"netrobot/{SITE}/perception/track/1" in at_hub
-        # a restricted host's service is seen as netrobot status sees it (liveliness and
-        # health), and it sees the others' tokens
+        # a restricted host's service, as 'netrobot up' names it, is seen as netrobot
+        # status sees it (liveliness and health), and it sees the others' tokens
         health = []
         subscribe_samples(hub, keys.kind_expr("system", "health", site=SITE),
                           lambda k, s: health.append(s.instance))
         hub_token = hub.liveliness().declare_token(
-            keys.liveliness_key("recorder", "rec1", site=SITE))
+            keys.liveliness_key("recorder", "hub.recorder", site=SITE))
         alive = f"netrobot/{SITE}/system/alive/"
-        with Service(robot, site=SITE, instance="robot-svc", health_period_s=0.2):
-            wait_until(lambda: alive + "service/robot-svc" in live_services(hub, SITE),
+        with RobotService(robot, site=SITE, instance="robot.robot", health_period_s=0.2):
+            wait_until(lambda: alive + "robot/robot.robot" in live_services(hub, SITE),
                        timeout=10, what="robot's token at the hub")
-            wait_until(lambda: "robot-svc" in health, timeout=10, what="robot's health")
-            wait_until(lambda: alive + "recorder/rec1" in live_services(robot, SITE),
+            wait_until(lambda: "robot.robot" in health, timeout=10, what="robot's health")
+            wait_until(lambda: alive + "recorder/hub.recorder" in live_services(robot, SITE),
                        timeout=10, what="hub's token at the robot")
         hub_token.undeclare()
+
+
+class RobotService(Service):
+    name = "robot"  # what the robot command runs (its liveliness key's service chunk)
+
+
+def test_a_host_cannot_pass_for_another_hosts_service(site, observer):
+    """The robot host, with valid credentials, declares the hub recorder's liveliness token
+    (as 'netrobot up' names it, and as 'central') and publishes its health: the router
+    refuses all of it, and netrobot status lists no such recorder. Its own service's token
+    and health go through."""
+    root = f"netrobot/{SITE}/system"
+    robot = site.client("robot")
+    spoofed = probe_unauthorised(robot, observer, [f"{root}/health/hub.recorder"], site=SITE,
+                                 timeout_s=2.0, liveliness=[f"{root}/alive/recorder/hub.recorder",
+                                                            f"{root}/alive/recorder/central"])
+    assert spoofed.connected and spoofed.routed and spoofed.sent == 7
+    assert spoofed.accepted == 0
+    own = probe_unauthorised(robot, observer, [f"{root}/health/robot.robot"], site=SITE,
+                             liveliness=[f"{root}/alive/robot/robot.robot"])
+    assert own.accepted == own.sent == 6
+    # and what netrobot status shows while the robot tries
+    with open_session(site.settings("robot")) as session:
+        token = session.liveliness().declare_token(f"{root}/alive/recorder/central")
+        fake = SamplePublisher(session, f"{root}/health/central", "netrobot.ServiceHealth",
+                               source="central")
+        fake.put(msgspec.structs.replace(EXAMPLES["netrobot.ServiceHealth"],
+                                         instance="central", service="recorder"))
+        result = CliRunner().invoke(cli, ["status", "--json", "--wait", "1.0", "--site", SITE,
+                                          "--mode", "client", "-c",
+                                          str(site.out / "hub" / "client.json5")])
+        token.undeclare()
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.output)["services"]
+    assert not any(r["instance"] == "central" for r in rows), rows
+
+
+def test_a_host_may_put_only_on_its_own_services_keys(site, observer):
+    """The sensors host runs kinect-1 and its detector: it may publish that sensor's depth
+    and detections, not the tracker's tracks (the hub runs it) nor another sensor's
+    detections; the robot only its own state."""
+    sensors, robot = site.client("sensors"), site.client("robot")
+    root = f"netrobot/{SITE}"
+    for client, keys_ in ((sensors, [f"{root}/perception/track/9",
+                                     f"{root}/perception/detections/kinect-2",
+                                     f"{root}/perception/depth/kinect-2",
+                                     f"{root}/robot/state/robot-1"]),
+                          (robot, [f"{root}/perception/detections/kinect-1",
+                                   f"{root}/robot/state/robot-2"])):
+        refused = probe_unauthorised(client, observer, keys_, site=SITE)
+        assert refused.routed and refused.sent == 5 * len(keys_) and refused.accepted == 0
+    allowed = probe_unauthorised(sensors, observer, [f"{root}/perception/detections/kinect-1",
+                                                     f"{root}/perception/depth/kinect-1"],
+                                 site=SITE)
+    assert allowed.accepted == allowed.sent == 10
 
 
 @pytest.fixture
@@ -202,9 +271,9 @@ def test_acl_drops_the_robots_put_on_perception_but_not_its_own_state(site, obse
     allowed = probe_unauthorised(robot, observer, [f"netrobot/{SITE}/robot/state/robot-1"],
                                  site=SITE)
     assert allowed.connected and allowed.accepted == allowed.sent == 5
-    # the sensors host may publish tracks
-    sensors = probe_unauthorised(site.client("sensors"), observer, [FORBIDDEN], site=SITE)
-    assert sensors.accepted == 5
+    # the tracker's host may publish tracks
+    hub = probe_unauthorised(site.client("hub"), observer, [FORBIDDEN], site=SITE)
+    assert hub.accepted == 5
 
 
 def test_acl_refuses_a_subscription_beyond_the_allowed_keys(site):

@@ -29,6 +29,8 @@ def test_every_kind_names_a_sample_type():
         ("perception", "track", "a/b"),
         ("perception", "track", "*"),
         ("perception", "track", ""),
+        ("perception", "track", "7\n"),
+        ("perception", "track", "x" * 129),
     ],
 )
 def test_bad_keys_are_refused_with_a_reason(bad):
@@ -47,3 +49,12 @@ def test_liveliness_key():
         keys.liveliness_key("recorder", "recorder-1", site="s")
         == "netrobot/s/system/alive/recorder/recorder-1"
     )
+
+
+def test_sample_schema_is_the_key_tables_and_refuses_malformed_netrobot_keys():
+    assert keys.sample_schema("netrobot/s/perception/track/7") == "netrobot.PersonTrack"
+    assert keys.sample_schema("ros/topic") is None
+    for bad in ("netrobot/s/perception/track/7\n", "netrobot/s/nope/track/7",
+                "netrobot/s/perception/track", "netrobot/s\n/perception/track/7"):
+        with pytest.raises(KeyExprError):
+            keys.sample_schema(bad)

@@ -5,7 +5,9 @@ trained on yesterday's shop and acts in today's), with the stop locations fitted
 training recording, as ``netrobot train`` does.
 """
 
+import concurrent.futures
 import math
+import threading
 import time
 
 import msgspec
@@ -14,6 +16,7 @@ from helpers import wait_until
 
 from netrobot import codec, keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.clock import ServiceClock
 from netrobot.learning.episodes import read_episode, rows_from_episode
 from netrobot.learning.model import ShopkeeperModel
 from netrobot.learning.online import destination
@@ -107,6 +110,7 @@ def _expected_customer_actions(paths):
 
 
 def _all_services(session, model, site, **kwargs):
+    kwargs.setdefault("clock", ServiceClock(speed=0))  # synthetic stamps, unpaced
     return [
         SegmentationService(session, model, track_kind="truth", site=site, **kwargs),
         FormationService(session, model, track_kind="truth", site=site,
@@ -117,19 +121,51 @@ def _all_services(session, model, site, **kwargs):
     ]
 
 
-def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_peers):
+YEAR_2065_NS = 3_000_000_000 * 10**9
+
+
+def _poison(session, site, paths, segmentation, stop):
+    """Once the services follow the replay, samples stamped where no clock is on real
+    track and utterance keys: 2^64 - 1 and 2^63 - 1 (outside the schemas' window) and 2065
+    (inside it, far from the services' clock). Returns how many of each it sent."""
+    first = next(m for m in read_messages(paths, topics=[f"{keys.ROOT}/*/truth/track/*"]))
+    track = codec.decode_json(first.data, first.schema_name)
+    utt = next(m for m in read_messages(paths, topics=[f"{keys.ROOT}/*/speech/utterance/*"]))
+    utterance = codec.decode_json(utt.data, utt.schema_name)
+    sent = {"schema": 0, "clock": 0}
+    wait_until(lambda: segmentation.counters["received"] > 20 or stop.is_set(),
+               what="the replay under way")
+    for stamp, reason in ((2**64 - 1, "schema"), (2**63 - 1, "schema"), (YEAR_2065_NS, "clock")):
+        for sample, key in ((track, first.topic), (utterance, utt.topic)):
+            raw = msgspec.to_builtins(msgspec.structs.replace(sample, stamp_ns=0))
+            session.put(key, msgspec.json.encode({**raw, "stamp_ns": stamp}),
+                        encoding=f"application/json;{sample.schema_name}")
+            sent[reason] += 1
+    return sent
+
+
+@pytest.mark.parametrize("poisoned", [False, True], ids=["clean", "future-stamped-samples"])
+def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_peers,
+                                                                   poisoned):
+    """With ``poisoned``, a track and an utterance stamped 2^64 - 1, 2^63 - 1 and in 2065
+    arrive mid-replay: each is refused by name and nothing else changes (before, one track
+    stamped 2^63 - 1 took segmentation and formation to no output at all)."""
     player_peer, service_peer, viewer = zenoh_peers(3, site=SITE)
     model = world["a"]
     seen = _collect(viewer, SITE, [("behaviour", "action"), ("behaviour", "customer_action"),
                                    ("behaviour", "segment"), ("behaviour", "formation"),
                                    ("speech", "cluster")])
-    services = _all_services(service_peer, model, SITE)
+    services = _all_services(service_peer, model, SITE, clock=ServiceClock(speed=REPLAY_RATE))
+    stop = threading.Event()
+    poisoner = concurrent.futures.ThreadPoolExecutor(1)
     for s in services:
         s.start()
     try:
         _await_subscribers(player_peer, SITE, ("truth", "track"), ("speech", "utterance"))
         _await_subscribers(service_peer, SITE, ("behaviour", "action"),
                            ("behaviour", "segment"), ("behaviour", "formation"))
+        sent = (poisoner.submit(_poison, viewer, SITE, world["replay"], services[0], stop)
+                if poisoned else None)
         started = time.monotonic()
         stats = Player(player_peer, world["replay"], PlayOptions(rate=REPLAY_RATE)).run()
         assert stats.published > 1000 and time.monotonic() - started < 20
@@ -137,6 +173,8 @@ def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_
         time.sleep(0.3)
         wait_until(lambda: all(s.idle for s in services), what="services done")
     finally:
+        stop.set()
+        poisoner.shutdown()
         for s in services:
             s.stop()
     _, _, clusters, behaviour = services
@@ -171,10 +209,16 @@ def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_
     assigned = seen[("speech", "cluster")]
     assert len(assigned) == clusters.counters["assignments"] > 0
     assert all(a.typical_utterance in typical or a.typical_utterance == "" for a in assigned)
+    refused = {"schema": 4, "clock": 2} if poisoned else {}  # 2 keys x 3 stamps
+    assert sent is None or sent.result() == refused
     for s in services:
         counts = s.counters.snapshot()
-        assert not any(k.startswith("invalid") or k in ("errors", "dropped", "handler_errors")
-                       for k in counts), (s.name, counts)
+        assert not any(k in ("errors", "dropped", "handler_errors") for k in counts), counts
+        invalid = {k.removeprefix("invalid."): v for k, v in counts.items()
+                   if k.startswith("invalid.")}
+        # segmentation and formation follow tracks, clusters utterances, behaviour both
+        expected = {k: v // 2 for k, v in refused.items()} if s is not behaviour else refused
+        assert invalid == expected, (s.name, counts)
 
 
 # -- synthetic input for the bus-level tests -------------------------------------------------
@@ -221,16 +265,16 @@ def test_an_announced_model_is_swapped_in_without_a_restart(world, zenoh_peers, 
                                    ("speech", "cluster"), ("system", "health")])
     behaviour = BehaviourService(service_peer, world["a"], track_kind="truth", site=site,
                                  products=PRODUCTS,
-                                 health_period_s=0.1)
+                                 health_period_s=0.1, clock=ServiceClock(speed=0))
     clusters = UtteranceClusterService(service_peer, world["a"], site=site,
-                                       health_period_s=0.1)
+                                       health_period_s=0.1, clock=ServiceClock(speed=0))
     version_a, version_b = model_version_of(world["a"]), model_version_of(world["b"])
     announce = SamplePublisher(test_peer, keys.key("learning", "model", "shop", site=site),
                                ModelAnnouncement.schema_name, source="test")
 
     def announcement(uri, version):
         return ModelAnnouncement(stamp_ns=0, frame_id="world", source="test", seq=0,
-                                 model_name="shop", version=version, created_ns=1, uri=uri)
+                                 model_name="shop", version=version, created_ns=T0, uri=uri)
 
     with behaviour, clusters:
         shop = Shop(test_peer, site)

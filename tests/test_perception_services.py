@@ -11,6 +11,7 @@ from helpers import wait_until
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.clock import ServiceClock
 from netrobot.errors import ConfigError
 from netrobot.messages import DepthFrame, PersonTrack, RobotState
 from netrobot.perception.detector import PersonDetector
@@ -25,6 +26,7 @@ from netrobot.sim.depth import DepthNoise, DepthRenderer, PersonPose
 SHOP = load_site("camera-shop")
 SENSOR = SHOP.sensors[5]
 SITE = "test"
+T0 = 1_750_000_000 * 10**9  # in the past: a recorder keeps stamps far ahead of it raw
 
 
 @pytest.fixture
@@ -37,8 +39,9 @@ def pipeline(zenoh_peers):
     tracks: list[PersonTrack] = []
     subscribe_samples(viewer_peer, keys.kind_expr("perception", "track", site=SITE),
                       lambda key, t: tracks.append(t))
-    det = DetectorService(service_peer, detector, sensor_id=SENSOR.id, site=SITE)
-    trk = TrackerService(service_peer, Tracker(), site=SITE)
+    unpaced = ServiceClock(speed=0)  # synthetic stamps, sent as fast as rendered
+    det = DetectorService(service_peer, detector, sensor_id=SENSOR.id, site=SITE, clock=unpaced)
+    trk = TrackerService(service_peer, Tracker(), site=SITE, clock=unpaced)
     with det, trk:
         pub = SamplePublisher(camera_peer, keys.key("perception", "depth", SENSOR.id, site=SITE),
                               DepthFrame.schema_name, source=SENSOR.id)
@@ -51,7 +54,7 @@ def _send(renderer, pub, pose, n, t0=0.0, pace=False):
         if pace:
             time.sleep(1 / 30)  # as a camera does: the recording keeps the frame rate
         pixels = renderer.render([pose] if pose else [])
-        stamp = 1_800_000_000 * 10**9 + round((t0 + i / 30) * 1e9)
+        stamp = T0 + round((t0 + i / 30) * 1e9)
         pub.put_depth(DepthFrame(stamp_ns=stamp, frame_id=SENSOR.id, source=SENSOR.id, seq=0,
                                  width=SENSOR.width, height=SENSOR.height), pixels)
 
@@ -71,7 +74,7 @@ def test_a_person_under_a_sensor_becomes_a_confirmed_track_at_the_right_place(pi
 def test_bad_frames_are_counted_and_the_service_goes_on(pipeline):
     renderer, pub, camera_peer, det, _, tracks = pipeline
     key = keys.key("perception", "depth", SENSOR.id, site=SITE)
-    header = DepthFrame(stamp_ns=1, frame_id=SENSOR.id, source=SENSOR.id, seq=0,
+    header = DepthFrame(stamp_ns=T0, frame_id=SENSOR.id, source=SENSOR.id, seq=0,
                         width=SENSOR.width, height=SENSOR.height)
     import msgspec
 
@@ -80,10 +83,14 @@ def test_bad_frames_are_counted_and_the_service_goes_on(pipeline):
     bad = [(b"\x00" * 100, attachment),  # wrong size for the header
            (garbage, attachment),  # every pixel far beyond range: not a depth image
            (b"junk", None)]  # no header at all
+    def invalid() -> dict[str, int]:
+        return {k: v for k, v in det.counters.snapshot().items() if k.startswith("invalid.")}
+
     for n, (payload, att) in enumerate(bad, start=1):
         camera_peer.put(key, payload, encoding="application/octet-stream;netrobot.DepthFrame",
                         attachment=att)
-        wait_until(lambda n=n: det.counters["invalid.schema"] == n, what=f"bad frame {n} counted")
+        wait_until(lambda n=n: sum(invalid().values()) == n, what=f"bad frame {n} counted")
+    assert invalid() == {"invalid.depth_size": 1, "invalid.schema": 2}
     _send(renderer, pub, PersonPose(SENSOR.x, SENSOR.y, 0.0, 1.7, 0.44), 20)
     wait_until(lambda: any(t.state == "confirmed" for t in tracks), what="still tracking")
 
@@ -174,8 +181,10 @@ def test_tracks_from_a_replayed_recording(zenoh_peers, tmp_path):
     tracks: list[PersonTrack] = []
     subscribe_samples(viewer_peer, keys.kind_expr("perception", "track", site=SITE),
                       lambda key, t: tracks.append(t))
-    with DetectorService(service_peer, detector, sensor_id=SENSOR.id, site=SITE) as det, \
-            TrackerService(service_peer, Tracker(), site=SITE):
+    replay = ServiceClock(speed=1.0)  # the recording's timeline, at the replay's rate
+    with DetectorService(service_peer, detector, sensor_id=SENSOR.id, site=SITE,
+                         clock=replay) as det, \
+            TrackerService(service_peer, Tracker(), site=SITE, clock=replay):
         time.sleep(0.5)  # the services' subscriptions reach the player's peer
         stats = Player(player_peer, paths, PlayOptions(rate=1.0, topics=(
             keys.kind_expr("perception", "depth", site=SITE),))).run()

@@ -216,6 +216,16 @@ def test_an_utterance_becomes_a_sample_on_the_server_clock(device):
     assert u.tap_start_ns == 1_700_000_005_000 * 10**6 and u.language == "en-US"
 
 
+def test_an_utterance_never_ends_after_its_receipt(device):
+    """An offset error puts a tap's end after its arrival (within the minute
+    ``tap_refusal`` allows): both tap times move back so that it ends on receipt, and no
+    service's clock takes it for a sample from the future."""
+    received = 1_700_000_003_000_000_000
+    ahead = parse_utterance(good(), device, offset_ms=-30_000.0, received_ns=received)
+    assert ahead.tap_end_ns == ahead.stamp_ns == received
+    assert ahead.tap_end_ns - ahead.tap_start_ns == 2_500 * 10**6
+
+
 @pytest.mark.parametrize("changes, reason", [
     ({"tap_start_ms": math.nan}, "malformed"),
     ({"tap_end_ms": math.inf}, "malformed"),
@@ -231,6 +241,8 @@ def test_an_utterance_becomes_a_sample_on_the_server_clock(device):
     ({"id": ...}, "malformed"),
     ({"id": ""}, "malformed"),
     ({"id": "with space"}, "malformed"),
+    ({"id": "ends-in-a-newline\n"}, "malformed"),
+    ({"language": "en-US\n"}, "malformed"),
     ({"alternatives": ["a"] * 11}, "malformed"),
     ({"alternatives": "a"}, "malformed"),
     ({"alternatives": [1]}, "malformed"),

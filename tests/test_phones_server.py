@@ -25,8 +25,9 @@ from helpers import wait_until
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.clock import ServiceClock
 from netrobot.errors import ConfigError
-from netrobot.messages import PersonTrack
+from netrobot.messages import MAX_STAMP_NS, MIN_STAMP_NS, PersonTrack
 from netrobot.phones.config import PhoneIngestConfig
 from netrobot.phones.service import PhoneIngestService
 
@@ -161,6 +162,43 @@ def test_ws_utterance_reaches_the_bus_on_the_server_clock_once(shop):
                what="the association of phone-3")
 
 
+YEAR_MS = 365.25 * 86_400_000
+
+
+@pytest.mark.parametrize("lie", [
+    lambda now: now - 40 * YEAR_MS,  # "my clock is 40 years slow": 2066 stamps
+    lambda now: 0.0,                 # "it is 1970 here": stamps twice the epoch
+    lambda now: now + 30 * YEAR_MS,  # "30 years fast": stamps from 1996
+    lambda now: 9.9e13,              # "the year 5100": stamps before the epoch
+], ids=["40-years-slow", "epoch", "30-years-fast", "year-5100"])
+def test_a_phone_lying_in_the_clock_exchange_cannot_stamp_outside_the_window(shop, lie):
+    """Whatever offset a phone's pongs claim, the lie is not believed, and what reaches the
+    bus is stamped no later than its receipt (this phone's clock runs 5 s fast: its tap is
+    moved back to end on receipt), inside the schemas' window, believed by a live service's
+    clock."""
+    async def scenario():
+        async with aiohttp.ClientSession() as http:
+            token = await register(http, shop.url, "liar")
+            async with http.ws_connect(f"{shop.url}/api/ws?token={token}") as ws:
+                ping = await ws.receive_json()
+                t = lie(phone_ms())
+                await ws.send_json({"type": "pong", "id": ping["id"], "t0": ping["t0"],
+                                    "t1": t, "t2": t})
+                await ws.send_json(utterance("how much is this"))
+                answer = await reply(ws, answer_pings=False)
+            return answer, await health(http, shop.url)
+
+    answer, counts = run(scenario())
+    assert answer["type"] == "ack"
+    wait_until(lambda: shop.utterances, what="the utterance on the bus")
+    bus = shop.utterances[0]
+    assert bus.tap_end_ns == bus.received_ns and bus.stamp_ns == bus.tap_end_ns
+    assert MIN_STAMP_NS <= bus.tap_start_ns <= bus.tap_end_ns <= MAX_STAMP_NS
+    assert ServiceClock().admits(bus.stamp_ns)
+    assert counts["counters"]["pongs_implausible"] == 1
+    assert counts["counters"]["clock_corrected"] == 1
+
+
 def test_a_queue_resent_before_the_first_pong_still_gets_server_times(shop):
     async def scenario():
         async with aiohttp.ClientSession() as http:
@@ -211,8 +249,12 @@ def test_http_post_uses_the_last_websocket_offset(shop):
     time.sleep(0.2)
     first, second = shop.utterances
     assert len(shop.utterances) == 2
-    # no offset known yet: the phone's time as it is; then the WebSocket's offset
-    assert close_to_server_time(first.tap_start_ns, u["tap_start_ms"], 1)
+    # no offset known yet: the phone's times as they are, but a phone 5 s fast would have
+    # ended its tap after the server got it, so both move back to end on receipt; then the
+    # WebSocket's offset
+    assert first.tap_end_ns == first.received_ns
+    assert abs((first.tap_end_ns - first.tap_start_ns) / 1e6
+               - (u["tap_end_ms"] - u["tap_start_ms"])) < 1e-3
     assert close_to_server_time(second.tap_start_ns, sent_at - 2000)
     assert second.seq == first.seq + 1
 

@@ -50,8 +50,8 @@ def _track(seq: int, source: str = "tracker-1") -> codec.Wire:
 
 def _depth(seq: int) -> codec.Wire:
     header = m.DepthFrame(**{**HEADER, "seq": seq, "source": "k1", "stamp_ns": T0 + seq * MS},
-                          width=8, height=6)
-    return codec.encode_depth(header, np.full((6, 8), 1000 + seq, dtype=np.uint16))
+                          width=8, height=8)
+    return codec.encode_depth(header, np.full((8, 8), 1000 + seq, dtype=np.uint16))
 
 
 def _put(writer: RecordingWriter, key: str, wire: codec.Wire, log_ns: int) -> None:

@@ -1,7 +1,9 @@
 """The robot client: the pure controller, and the service on a real bus."""
 
 import math
+import time
 
+import msgspec
 from helpers import wait_until
 
 from netrobot import keys
@@ -123,3 +125,33 @@ def test_robot_client_on_the_bus(zenoh_peers):
         assert states[-1].current_action_id == "a1"
     rates = [b.stamp_ns - a.stamp_ns for a, b in zip(states[-20:], states[-19:], strict=False)]
     assert 0.05e9 < sorted(rates)[len(rates) // 2] < 0.2e9  # about 10 Hz
+
+
+YEAR_2065_NS = 3_000_000_000 * 10**9
+
+
+def test_a_future_stamped_action_does_not_make_the_robot_ignore_the_next(zenoh_peers):
+    """Before, the robot dropped every action older than the newest stamp it had seen: one
+    action stamped in 2065 made it deaf. Now its own clock judges: 2065 is refused, a stamp
+    within the clock's tolerance ahead counts as now, and the next real action wins."""
+    robot_peer, other_peer = zenoh_peers(2, site=SITE)
+    ctl = RobotController.from_scenario(SHOP)
+    with RobotClient(robot_peer, ctl, site=SITE) as client:
+        key = keys.key("behaviour", "action", "robot", site=SITE)
+        actions = SamplePublisher(other_peer, key, RobotAction.schema_name, source="behaviour")
+        assert actions.wait_for_subscribers()
+        actions.put(present(action_id="future", stamp_ns=YEAR_2065_NS))
+        raw = msgspec.json.encode({**msgspec.to_builtins(present(action_id="overflow")),
+                                   "stamp_ns": 2**63 - 1})
+        other_peer.put(key, raw, encoding=f"application/json;{RobotAction.schema_name}")
+        wait_until(lambda: client.counters["invalid.clock"] == 1
+                   and client.counters["invalid.schema"] == 1, what="both refused")
+        ahead = time.time_ns() + 1_500_000_000  # inside the 2 s tolerance
+        actions.put(present(action_id="ahead", stamp_ns=ahead))
+        wait_until(lambda: client.counters["actions"] == 1, what="the slightly-ahead action")
+        time.sleep(0.05)
+        actions.put(present(action_id="real"))  # stamped now: before "ahead" claims to be
+        wait_until(lambda: client.counters["actions"] == 2, what="the real action taken")
+        wait_until(lambda: client.last_status is not None
+                   and client.last_status.action_id == "real", what="the robot acting on it")
+        assert client.counters["ignored.stale_action"] == 0

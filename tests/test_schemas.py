@@ -42,8 +42,11 @@ def _normalise(prop: dict) -> object:
         return sorted((_normalise(p) for p in prop["anyOf"]), key=repr)
     if "$ref" in prop:
         return ("ref", prop["$ref"].split("/")[-1])
-    bounds = ("minimum", "maximum", "minLength", "maxLength", "minItems", "maxItems")
+    bounds = ("minimum", "maximum", "exclusiveMinimum", "minLength", "maxLength", "minItems",
+              "maxItems", "maxProperties", "pattern")
     out = {k: prop[k] for k in ("type", "enum", *bounds) if k in prop}
+    if "propertyNames" in prop:
+        out["names"] = _normalise(prop["propertyNames"])
     if "enum" in out:
         out["enum"] = sorted(out["enum"])
     if "items" in prop:
@@ -88,6 +91,13 @@ def test_our_validation_agrees_with_a_reference_2020_12_validator(name):
         _violate(example, field, prop)
         for field, prop in schemas.bundled_schema(name)["properties"].items()
         if _bounded(prop)
+    ]
+    # every character set refuses a control character, a final newline included
+    broken += [
+        {**example, field: bad}
+        for field, prop in schemas.bundled_schema(name)["properties"].items()
+        if any("pattern" in alt for alt in prop.get("anyOf", [prop]))
+        for bad in ("en-US\n", "a\x1bb", "a\x00")
     ]
     for bad in broken:
         assert not reference.is_valid(bad), bad

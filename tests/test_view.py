@@ -300,8 +300,8 @@ def test_bridge_serves_tracks_utterances_depth_and_the_shop_to_a_websocket_clien
 
     depth_topic = view_bridge.DEPTH_TOPIC_PREFIX + "kinect-1"
     header = DepthFrame(stamp_ns=0, frame_id="kinect-1", source="kinect-1", seq=0,
-                        width=8, height=6)
-    pixels = np.full((6, 8), 1234, np.uint16)
+                        width=8, height=8)
+    pixels = np.full((8, 8), 1234, np.uint16)
     with bridge:
         assert bridge.port > 0
         depth_pub = _publisher(sensor_peer, "perception", "depth", "kinect-1",

@@ -19,7 +19,10 @@ class SampleError(NetrobotError):
     """A sample could not be decoded or does not match its schema.
 
     ``reason`` is a short machine-readable category used as a health counter name
-    (``bad_json``, ``schema``, ``oversized``, ``unknown_schema``, ``bad_encoding``, ``non_finite``).
+    (``bad_json``, ``schema``, ``oversized``, ``unknown_schema``, ``bad_encoding``, ``non_finite``;
+    ``wrong_schema``: another schema than the key's kind carries, ``bad_key``: a malformed
+    ``netrobot/`` key, ``depth_size``: pixels that are not ``width * height * 2`` bytes,
+    ``clock``: a stamp the receiving service's clock does not believe).
     """
 
     def __init__(self, reason: str, message: str, *, key: str | None = None) -> None:

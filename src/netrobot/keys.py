@@ -44,13 +44,14 @@ TRACK_SOURCES = ("perception", "truth")
 """The domains person tracks come from: the tracker (``perception/track``) or, in a
 simulation, the ground truth (``truth/track``, for ablations and scoring only)."""
 
-_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_CHUNK = re.compile(r"[A-Za-z0-9_.\-]{1,128}")
+"""Site, entity and service chunks (the sample types' ``KeyPart`` ids are the same set)."""
 
 
 def check_chunk(value: str, what: str) -> str:
-    if not _CHUNK.match(value):
+    if not _CHUNK.fullmatch(value):
         raise KeyExprError(
-            f"{what} {value!r} must be a non-empty run of letters, digits, '_', '-' or '.'"
+            f"{what} {value!r} must be 1-128 letters, digits, '_', '-' or '.'"
         )
     return value
 
@@ -99,6 +100,24 @@ def schema_for_key(key_expr: str) -> str | None:
         return parse(key_expr).schema_name
     except KeyExprError:
         return None
+
+
+def sample_schema(key_expr: str) -> str | None:
+    """The one schema a sample on this key must have, or None for a key outside ``netrobot/``.
+
+    A ``netrobot/`` key must be a well-formed key of a known kind: anything else (a chunk
+    with a control character, an unknown kind, too few or too many chunks) raises
+    :class:`KeyExprError`, so that no subscriber or recorder takes it for a sample key.
+    """
+    if not str(key_expr).startswith(ROOT + "/"):
+        return None
+    parsed = parse(key_expr)
+    check_chunk(parsed.site, "site")
+    check_chunk(parsed.entity, "entity id")
+    schema = parsed.schema_name
+    if schema is None:
+        raise KeyExprError(f"{key_expr!r} has no known kind {parsed.domain}/{parsed.kind}")
+    return schema
 
 
 def site_root(site: str = DEFAULT_SITE) -> str:

@@ -11,13 +11,68 @@ from typing import Annotated, ClassVar, Literal
 
 import msgspec
 
-# Constraints shared with the JSON Schemas (msgspec enforces them when decoding).
-NonNegInt = Annotated[int, msgspec.Meta(ge=0)]
-NonNegFloat = Annotated[float, msgspec.Meta(ge=0)]
-Name = Annotated[str, msgspec.Meta(min_length=1)]
+# Constraints shared with the JSON Schemas (msgspec enforces them when decoding). Every
+# number and string on the bus is bounded: a value outside these is nonsense, not data.
+MIN_STAMP_NS = 946_684_800 * 10**9
+"""2000-01-01T00:00:00Z: the earliest time any sample may describe."""
+MAX_STAMP_NS = 4_102_444_800 * 10**9
+"""2100-01-01T00:00:00Z: the latest; fits every MCAP and CDR time field (unsigned 32-bit s)."""
+MAX_INT = 2**53 - 1
+"""Largest id or count: an integer every JSON reader (JavaScript's included) reads exactly."""
+MAX_METRES = 10_000.0
+"""No shop is 10 km wide: the bound of every position, world frame."""
+MAX_SPEED = 100.0
+"""m/s: far above any person or robot, far below nonsense."""
+MAX_RADIANS = 100.0
+"""Angles are meaningful modulo 2*pi; beyond 16 turns a value is not an angle."""
+MAX_TEXT = 2000
+"""Characters of recognised or spoken text (the phones' limit)."""
+
+_END = r"$(?!\n)"
+# Python's (and msgspec's) '$' also matches before a final newline; '(?!\n)' makes it
+# "end of string" in Python and ECMA-262 (JSON Schema validators) alike.
+KEY_PART_PATTERN = r"^[A-Za-z0-9_.\-]{1,128}" + _END
+"""An id that is also a key chunk (a device, robot, sensor, service instance)."""
+IDENT_PATTERN = r"^[\x21-\x7e]{0,128}" + _END
+"""Any other id: printable ASCII, no space, no control character (empty: none)."""
+LABEL_PATTERN = r"^[^\x00-\x1f\x7f]{0,128}" + _END
+"""A name people read (a place, product, intent): any text without control characters."""
+LANGUAGE_PATTERN = r"^[A-Za-z]{2,8}(-[A-Za-z0-9]{1,8}){0,4}" + _END
+"""A BCP 47 language tag such as en-US."""
+
+Stamp = Annotated[int, msgspec.Meta(ge=MIN_STAMP_NS, le=MAX_STAMP_NS)]
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_INT)]
+TrackId = Annotated[int, msgspec.Meta(ge=0, le=MAX_INT)]
+ClusterId = Annotated[int, msgspec.Meta(ge=-1, le=MAX_INT)]
+Metres = Annotated[float, msgspec.Meta(ge=-MAX_METRES, le=MAX_METRES)]
+Distance = Annotated[float, msgspec.Meta(ge=0, le=MAX_METRES)]
+Velocity = Annotated[float, msgspec.Meta(ge=-MAX_SPEED, le=MAX_SPEED)]
+Speed = Annotated[float, msgspec.Meta(ge=0, le=MAX_SPEED)]
+Radians = Annotated[float, msgspec.Meta(ge=-MAX_RADIANS, le=MAX_RADIANS)]
+HeightM = Annotated[float, msgspec.Meta(ge=0, le=10)]
+Seconds = Annotated[float, msgspec.Meta(ge=0, le=1e10)]
+Figure = Annotated[float, msgspec.Meta(ge=-1e12, le=1e12)]
 Unit = Annotated[float, msgspec.Meta(ge=0, le=1)]
-Pixels = Annotated[int, msgspec.Meta(ge=1, le=4096)]
-Covariance = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
+Pixels = Annotated[int, msgspec.Meta(ge=8, le=4096)]
+Covariance = Annotated[
+    list[Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]], msgspec.Meta(min_length=4, max_length=4)
+]
+
+
+def _chars(pattern: str) -> msgspec.Meta:
+    """A string of a character set: in the JSON Schema as ``pattern``, and checked by
+    :mod:`netrobot.codec` after msgspec decodes (which remembers the ids it has seen pass:
+    most repeat on every sample, and a regular expression per field and sample costs more
+    than the rest of the decoding)."""
+    return msgspec.Meta(extra_json_schema={"pattern": pattern})
+
+
+KeyPart = Annotated[str, _chars(KEY_PART_PATTERN)]
+Ident = Annotated[str, _chars(IDENT_PATTERN)]
+Label = Annotated[str, _chars(LABEL_PATTERN)]
+Language = Annotated[str, _chars(LANGUAGE_PATTERN)]
+Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
+LongText = Annotated[str, msgspec.Meta(max_length=4096)]
 
 Role = Literal["customer", "shopkeeper", "robot", "unknown"]
 FormationKind = Literal["none", "present_object", "face_to_face", "waiting"]
@@ -27,18 +82,18 @@ class Sample(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     """Header shared by every sample: when, in which frame, from whom, in which order."""
 
     schema_name: ClassVar[str] = ""
-    stamp_ns: NonNegInt
-    frame_id: Name
-    source: Name
-    seq: NonNegInt
+    stamp_ns: Stamp
+    frame_id: KeyPart
+    source: KeyPart
+    seq: Count
 
 
 class Location(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
     """A named place in the shop's world frame (a stop location, product, counter)."""
 
-    name: str
-    x: float
-    y: float
+    name: Label
+    x: Metres
+    y: Metres
 
 
 class DepthFrame(Sample, frozen=True):
@@ -48,44 +103,44 @@ class DepthFrame(Sample, frozen=True):
     width: Pixels
     height: Pixels
     encoding: Literal["16UC1"] = "16UC1"
-    depth_unit_m: float = 0.001
+    depth_unit_m: Annotated[float, msgspec.Meta(gt=0, le=1)] = 0.001
 
 
 class PersonDetection(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
     """One person seen by one sensor, in the world frame."""
 
-    x: float
-    y: float
-    head_height_m: float
+    x: Metres
+    y: Metres
+    head_height_m: HeightM
     covariance: Covariance
     score: Unit
-    orientation_rad: float | None = None
+    orientation_rad: Radians | None = None
 
 
 class PersonDetections(Sample, frozen=True):
     """Every person one ceiling sensor saw in one frame, already in the world frame."""
 
     schema_name: ClassVar[str] = "netrobot.PersonDetections"
-    sensor_id: str
-    detections: list[PersonDetection]
+    sensor_id: KeyPart
+    detections: Annotated[list[PersonDetection], msgspec.Meta(max_length=512)]
 
 
 class PersonTrack(Sample, frozen=True):
     """One fused person track at sensor rate: position, velocity, heading and track state."""
 
     schema_name: ClassVar[str] = "netrobot.PersonTrack"
-    track_id: int
-    x: float
-    y: float
-    vx: float
-    vy: float
-    speed: NonNegFloat
-    motion_angle_rad: float
-    height_m: float
+    track_id: TrackId
+    x: Metres
+    y: Metres
+    vx: Velocity
+    vy: Velocity
+    speed: Speed
+    motion_angle_rad: Radians
+    height_m: HeightM
     state: Literal["tentative", "confirmed", "lost"]
-    facing_angle_rad: float | None = None
+    facing_angle_rad: Radians | None = None
     role: Role = "unknown"
-    agent_id: str | None = None
+    agent_id: KeyPart | None = None
     """The robot (an agent publishing its own pose) this track is associated with."""
 
 
@@ -93,17 +148,17 @@ class AsrUtterance(Sample, frozen=True):
     """One phone utterance: tap times, recognised text and its speaker."""
 
     schema_name: ClassVar[str] = "netrobot.AsrUtterance"
-    utterance_id: str
-    device_id: str
+    utterance_id: Ident
+    device_id: KeyPart
     speaker_role: Role
-    tap_start_ns: int
-    tap_end_ns: int
-    text: str
+    tap_start_ns: Stamp
+    tap_end_ns: Stamp
+    text: Text
     confidence: Unit
-    language: str
-    alternatives: list[str] = []
-    received_ns: int | None = None
-    track_id: int | None = None
+    language: Language
+    alternatives: Annotated[list[Text], msgspec.Meta(max_length=32)] = []
+    received_ns: Stamp | None = None
+    track_id: TrackId | None = None
 
 
 AssociationMethod = Literal["operator", "spot", "nearest_shopkeeper", "kept", "none"]
@@ -113,39 +168,39 @@ class SpeakerAssociation(Sample, frozen=True):
     """Which tracked person a phone's speaker is, and by which rule that was decided."""
 
     schema_name: ClassVar[str] = "netrobot.SpeakerAssociation"
-    device_id: str
+    device_id: KeyPart
     speaker_role: Role
-    track_id: int | None
+    track_id: TrackId | None
     method: AssociationMethod
-    distance_m: NonNegFloat | None = None
+    distance_m: Distance | None = None
     """The distance the choice was made on (to the spot, shopkeeper or last position)."""
-    display_name: str | None = None
+    display_name: Label | None = None
 
 
 class MotionSegment(Sample, frozen=True):
     """A walking or stopped segment of one track; 'start'/'end' events mark motion changes."""
 
     schema_name: ClassVar[str] = "netrobot.MotionSegment"
-    segment_id: str
-    track_id: int
+    segment_id: Ident
+    track_id: TrackId
     role: Role
     motion: Literal["stopped", "walking"]
     event: Literal["start", "update", "end"]
-    start_ns: int
-    x: float
-    y: float
-    end_ns: int | None = None
-    stop_location: str | None = None
+    start_ns: Stamp
+    x: Metres
+    y: Metres
+    end_ns: Stamp | None = None
+    stop_location: Label | None = None
 
 
 class FormationState(Sample, frozen=True):
     """The spatial formation currently held by a group of tracks, with its target."""
 
     schema_name: ClassVar[str] = "netrobot.FormationState"
-    formation_id: str
+    formation_id: KeyPart
     kind: FormationKind
-    participants: list[int]
-    since_ns: int
+    participants: Annotated[list[TrackId], msgspec.Meta(max_length=64)]
+    since_ns: Stamp
     target: Location | None = None
 
 
@@ -153,23 +208,23 @@ class UtteranceClusterAssignment(Sample, frozen=True):
     """Which learned shopkeeper-speech cluster an utterance belongs to."""
 
     schema_name: ClassVar[str] = "netrobot.UtteranceClusterAssignment"
-    utterance_id: str
-    cluster_id: int
-    typical_utterance: str
+    utterance_id: Ident
+    cluster_id: ClusterId
+    typical_utterance: Text
     is_junk: bool
-    model_version: str
+    model_version: Ident
 
 
 class CustomerAction(Sample, frozen=True):
     """One discretised customer action: the input of the behaviour predictor."""
 
     schema_name: ClassVar[str] = "netrobot.CustomerAction"
-    action_id: str
-    interaction_id: str
-    customer_track_id: int
+    action_id: Ident
+    interaction_id: Ident
+    customer_track_id: TrackId
     trigger: Literal["speech", "motion_start", "stop"]
     formation: FormationKind
-    speech_text: str | None = None
+    speech_text: Text | None = None
     location: Location | None = None
     shopkeeper_location: Location | None = None
 
@@ -178,14 +233,14 @@ class RobotAction(Sample, frozen=True):
     """What the robot should do next: speech + target formation + target location."""
 
     schema_name: ClassVar[str] = "netrobot.RobotAction"
-    action_id: str
-    robot_id: str
+    action_id: Ident
+    robot_id: KeyPart
     target_formation: FormationKind
     target_location: Location | None
-    model_version: str
-    speech_text: str | None = None
-    speech_cluster_id: int | None = None
-    in_reply_to: str | None = None
+    model_version: Ident
+    speech_text: Text | None = None
+    speech_cluster_id: ClusterId | None = None
+    in_reply_to: Ident | None = None
     confidence: Unit | None = None
 
 
@@ -193,72 +248,72 @@ class RobotState(Sample, frozen=True):
     """The robot's own pose and what it is doing."""
 
     schema_name: ClassVar[str] = "netrobot.RobotState"
-    robot_id: str
-    x: float
-    y: float
-    theta_rad: float
+    robot_id: KeyPart
+    x: Metres
+    y: Metres
+    theta_rad: Radians
     speaking: bool
     moving: bool
-    current_action_id: str | None = None
-    speech_text: str | None = None
+    current_action_id: Ident | None = None
+    speech_text: Text | None = None
 
 
 class ServiceHealth(Sample, frozen=True):
     """Periodic health of one service instance: counters, rates, status."""
 
     schema_name: ClassVar[str] = "netrobot.ServiceHealth"
-    service: str
-    instance: str
-    host: str
-    pid: NonNegInt
-    uptime_s: NonNegFloat
+    service: KeyPart
+    instance: KeyPart
+    host: Ident
+    pid: Annotated[int, msgspec.Meta(ge=0, le=2**32 - 1)]
+    uptime_s: Seconds
     status: Literal["ok", "degraded", "error"]
-    counters: dict[str, int]
-    rates: dict[str, float] = {}
-    model_version: str | None = None
-    message: str = ""
+    counters: Annotated[dict[Ident, Count], msgspec.Meta(max_length=1024)]
+    rates: Annotated[dict[Ident, Figure], msgspec.Meta(max_length=1024)] = {}
+    model_version: Ident | None = None
+    message: Text = ""
 
 
 class ModelAnnouncement(Sample, frozen=True):
     """A trained model became available; services reload when the version changes."""
 
     schema_name: ClassVar[str] = "netrobot.ModelAnnouncement"
-    model_name: str
-    version: str
-    created_ns: int
-    uri: str
-    trained_on: list[str] = []
-    metrics: dict[str, float] = {}
+    model_name: KeyPart
+    version: Ident
+    created_ns: Stamp
+    uri: LongText
+    trained_on: Annotated[list[LongText], msgspec.Meta(max_length=10_000)] = []
+    metrics: Annotated[dict[Ident, Figure], msgspec.Meta(max_length=1024)] = {}
 
 
 class TrueUtterance(Sample, frozen=True):
     """Simulator ground truth of one utterance: what was said, and what the phone heard."""
 
     schema_name: ClassVar[str] = "netrobot.TrueUtterance"
-    utterance_id: str
-    interaction_id: str
-    speaker_track_id: int
+    utterance_id: Ident
+    interaction_id: Ident
+    speaker_track_id: TrackId
     role: Role
-    true_text: str
-    recognised_text: str
+    true_text: Text
+    recognised_text: Text
     outcome: Literal["correct", "minor", "nonsense"]
-    intent: str
-    start_ns: NonNegInt
-    end_ns: NonNegInt
-    product: str | None = None
+    intent: Label
+    start_ns: Stamp
+    end_ns: Stamp
+    product: Label | None = None
 
 
 class InteractionEvent(Sample, frozen=True):
     """Simulator ground truth: someone entered, left, started walking, stopped or spoke."""
 
     schema_name: ClassVar[str] = "netrobot.InteractionEvent"
-    interaction_id: str
-    track_id: int
+    interaction_id: Ident
+    track_id: TrackId
     role: Role
     event: Literal["enter", "leave", "motion_start", "stop", "speech"]
-    place_from: str | None = None
-    place_to: str | None = None
-    utterance_id: str | None = None
+    place_from: Label | None = None
+    place_to: Label | None = None
+    utterance_id: Ident | None = None
     shopkeeper_style: Literal["proactive", "passive"] | None = None
 
 

@@ -9,7 +9,9 @@ work in a Zenoh callback: the callback decodes or copies the sample into an
 :class:`~netrobot.bus.inbox.Inbox` (every sample, in order) or a
 :class:`~netrobot.bus.inbox.Mailbox` (only the newest), and the service's one worker thread
 handles them. Bad samples never stop a service: undecodable ones are counted
-``invalid.<reason>``, a full inbox ``dropped``, a handler that raises ``errors``.
+``invalid.<reason>``, a full inbox ``dropped``, a handler that raises ``errors``, and a
+sample whose stamp the service's own clock (:class:`~netrobot.clock.ServiceClock`) does not
+believe ``invalid.clock``.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from netrobot.bus.pubsub import (
     subscribe_samples,
     to_raw,
 )
+from netrobot.clock import ServiceClock
 from netrobot.errors import SampleError
 from netrobot.messages import ServiceHealth
 from netrobot.shop.site import Site
@@ -59,6 +62,7 @@ class Service:
         site: str | Site = keys.DEFAULT_SITE,
         instance: str | None = None,
         health_period_s: float = 1.0,
+        clock: ServiceClock | None = None,
     ) -> None:
         self.session = session
         self.site = site.name if isinstance(site, Site) else site
@@ -69,6 +73,8 @@ class Service:
         self.instance = instance or f"{self.name}-{uuid.uuid4().hex[:6]}"
         self.health_period_s = health_period_s
         self.counters = Counters()
+        self.clock = clock or ServiceClock()
+        """What this service believes of sample stamps (the wall clock of a live site)."""
         self.model_version: str | None = None
         self._stop = threading.Event()
         self._started_at = time.monotonic()
@@ -88,7 +94,9 @@ class Service:
     # -- inputs ----------------------------------------------------------------------------
     def follow(self, key_expr: str, handler: Callable[[str, Any], None]) -> None:
         """Decoded samples of ``key_expr``, every one in arrival order (across every
-        :meth:`follow` of this service), to ``handler(key, sample)`` on the worker thread."""
+        :meth:`follow` of this service), to ``handler(key, sample)`` on the worker thread;
+        those whose stamp the service's :attr:`clock` does not believe are counted
+        ``invalid.clock`` instead."""
         if self._inbox is None:
             self._inbox = Inbox(INBOX_SIZE)
             self.start_worker(self._drain_inbox, "inbox")
@@ -98,8 +106,8 @@ class Service:
             if not inbox.put((handler, key, sample)):
                 self.counters.incr("dropped")
 
-        self.subscribers.append(
-            subscribe_samples(self.session, key_expr, enqueue, counters=self.counters))
+        self.subscribers.append(subscribe_samples(
+            self.session, key_expr, enqueue, counters=self.counters, clock=self.clock))
 
     def follow_latest(self, key_expr: str, process: Callable[[RawSample], None]) -> None:
         """Only the newest raw sample of ``key_expr`` to ``process`` on the worker thread;

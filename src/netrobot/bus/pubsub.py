@@ -17,6 +17,7 @@ import msgspec
 import zenoh
 
 from netrobot import codec
+from netrobot.clock import ServiceClock
 from netrobot.errors import SampleError
 from netrobot.messages import DepthFrame, Sample
 
@@ -171,9 +172,11 @@ def subscribe_samples(
     on_sample: Callable[[str, Any], None],
     *,
     counters: Counters | None = None,
+    clock: ServiceClock | None = None,
 ) -> zenoh.Subscriber:
     """Subscribe to decoded samples: ``on_sample(key, sample)`` with a typed struct, or
-    ``(DepthFrame, pixels)`` for depth. Bad samples are counted and logged, never raised."""
+    ``(DepthFrame, pixels)`` for depth. Bad samples are counted and logged, never raised;
+    with a ``clock``, so are samples it does not believe the stamp of (``invalid.clock``)."""
     counters = counters if counters is not None else Counters()
 
     def callback(zsample: zenoh.Sample) -> None:
@@ -184,6 +187,13 @@ def subscribe_samples(
             counters.incr(f"invalid.{exc.reason}")
             log.warning("dropped bad sample: %s", exc)
             return
+        if clock is not None:
+            stamp = decoded[0].stamp_ns if isinstance(decoded, tuple) else decoded.stamp_ns
+            if not clock.admits(stamp):
+                counters.incr("invalid.clock")
+                log.warning("dropped a sample on %s stamped %d, %s ns from this clock",
+                            raw.key, stamp, stamp - (clock.now_ns() or stamp))
+                return
         counters.incr("received")
         try:
             on_sample(raw.key, decoded)

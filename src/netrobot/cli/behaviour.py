@@ -10,7 +10,7 @@ import click
 
 from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event
 from netrobot.errors import ConfigError
 from netrobot.shop.site import Site
 
@@ -46,22 +46,26 @@ def _run(service) -> None:
 @click.command()
 @_model_option(required=False)
 @tracks_option
+@service_options()
 @session_options()
-def segments(model_dir: Path | None, track_kind: str, settings: SessionSettings) -> None:
+def segments(model_dir: Path | None, track_kind: str, settings: SessionSettings,
+             service: dict) -> None:
     """Tracks in, walking/stopped segments (behaviour/segment/<track>) out."""
     from netrobot.learning.services import SegmentationService
 
     model = _load(model_dir)
     with open_session(settings) as session:
-        _run(SegmentationService(session, model, track_kind=track_kind, site=settings.site))
+        _run(SegmentationService(session, model, track_kind=track_kind, site=settings.site,
+                                 **service))
 
 
 @click.command()
 @_model_option(required=False)
 @tracks_option
+@service_options()
 @session_options(site_description=True)
 def formations(model_dir: Path | None, track_kind: str, site: Site,
-               settings: SessionSettings) -> None:
+               settings: SessionSettings, service: dict) -> None:
     """Tracks in, customer-shopkeeper formation changes (behaviour/formation/shop) out.
 
     The site's products define PRESENT_X."""
@@ -69,19 +73,20 @@ def formations(model_dir: Path | None, track_kind: str, site: Site,
 
     model = _load(model_dir)
     with open_session(settings) as session:
-        _run(FormationService(session, model, track_kind=track_kind, site=site))
+        _run(FormationService(session, model, track_kind=track_kind, site=site, **service))
 
 
 @click.command()
 @_model_option(required=True)
+@service_options()
 @session_options()
-def clusters(model_dir: Path, settings: SessionSettings) -> None:
+def clusters(model_dir: Path, settings: SessionSettings, service: dict) -> None:
     """Shopkeeper utterances in, speech-cluster assignments (speech/cluster/<device>) out."""
     from netrobot.learning.services import UtteranceClusterService
 
     model = _load(model_dir)
     with open_session(settings) as session:
-        _run(UtteranceClusterService(session, model, site=settings.site))
+        _run(UtteranceClusterService(session, model, site=settings.site, **service))
 
 
 @click.command()
@@ -89,9 +94,10 @@ def clusters(model_dir: Path, settings: SessionSettings) -> None:
 @tracks_option
 @click.option("--robot-id", default="robot-1", show_default=True,
               help="Robot whose actions are published (behaviour/action/<robot-id>).")
+@service_options()
 @session_options(site_description=True)
 def behave(model_dir: Path, track_kind: str, robot_id: str, site: Site,
-           settings: SessionSettings) -> None:
+           settings: SessionSettings, service: dict) -> None:
     """Tracks, speaker associations and utterances in; for every customer action, the
     customer action (behaviour/customer_action/<track>) and the model's robot action
     (behaviour/action/<robot>) out. The site's products define PRESENT_X."""
@@ -100,7 +106,7 @@ def behave(model_dir: Path, track_kind: str, robot_id: str, site: Site,
     model = _load(model_dir)
     with open_session(settings) as session:
         _run(BehaviourService(session, model, robot_id=robot_id, track_kind=track_kind,
-                              site=site))
+                              site=site, **service))
 
 
 def announcement_of(model_dir: Path, uri: str | None = None):

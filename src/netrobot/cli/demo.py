@@ -207,7 +207,8 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
                               ("behaviour", "behave")):
             extra = ["--robot-id", ROBOT_ID] if command == "behave" else []
             procs.start(name, ["-m", "netrobot", command, "--model", str(model_dir),
-                               "--tracks", "truth", *extra, *endpoints()])
+                               "--tracks", "truth", "--speed", str(speed), *extra,
+                               *endpoints()])
         procs.start("robot", ["-m", "netrobot", "robot", "--model", str(model_dir),
                               "--speed", str(speed), "--id", ROBOT_ID, "--no-espeak",
                               *endpoints()])

@@ -110,7 +110,9 @@ def status(wait: float, as_json: bool, settings: SessionSettings) -> None:
             sample = codec.decode(raw.wire, key=raw.key)
         except SampleError:
             return
-        if isinstance(sample, ServiceHealth):
+        # a health sample speaks only for the instance its key names (the key is what the
+        # access control ties to a host)
+        if isinstance(sample, ServiceHealth) and raw.key.endswith("/" + sample.instance):
             health[sample.instance] = sample
 
     with open_session(settings) as session:

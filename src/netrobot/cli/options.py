@@ -113,6 +113,35 @@ def _decorate(func: Callable[..., Any], *, default_mode: str, with_site: bool,
     return wrapper
 
 
+def service_options(*, speed: bool = True) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Add --instance (and, with ``speed``, --speed); pass ``service``: the
+    :class:`~netrobot.service.Service` keyword arguments they give."""
+    def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(func)
+        def wrapper(*args: Any, instance: str | None, **kwargs: Any) -> Any:
+            from netrobot.clock import ServiceClock
+
+            service: dict[str, Any] = {"instance": instance}
+            if speed:
+                service["clock"] = ServiceClock(speed=kwargs.pop("speed"))
+            return func(*args, service=service, **kwargs)
+
+        wrapped = click.option(
+            "--instance", default=None,
+            help="Service instance name (default: <service>-<random>; 'netrobot up' and the "
+                 "rendered units use <host>.<service>).")(wrapper)
+        if speed:
+            wrapped = click.option(
+                "--speed", type=float, default=None,
+                help="For a replayed or simulated shop: sample stamps run at this many seconds "
+                     "per wall-clock second, from the first one (0: unpaced, every stamp "
+                     "believed). Default: a live shop, stamps judged by this host's clock.",
+            )(wrapped)
+        return wrapped
+
+    return decorate
+
+
 def stop_event() -> threading.Event:
     """An event set by SIGINT or SIGTERM, for commands that run until interrupted."""
     stop = threading.Event()

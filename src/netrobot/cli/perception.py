@@ -9,7 +9,7 @@ import msgspec
 
 from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event
 from netrobot.cli.paths import OUTPUT_FILE
 from netrobot.messages import PersonTrack
 from netrobot.shop.site import Site
@@ -22,8 +22,9 @@ def _run(service, stop) -> None:
 
 @click.command()
 @click.option("--sensor", "sensor_id", required=True, help="Sensor id, e.g. kinect-1.")
+@service_options()
 @session_options(site_description=True)
-def detect(sensor_id: str, site: Site, settings: SessionSettings) -> None:
+def detect(sensor_id: str, site: Site, settings: SessionSettings, service: dict) -> None:
     """Person detector for one ceiling sensor of the site (its pose and model give the
     camera): depth frames in, detections out."""
     import cv2
@@ -37,19 +38,21 @@ def detect(sensor_id: str, site: Site, settings: SessionSettings) -> None:
     detector = PersonDetector(camera=CameraModel.from_sensor(sensor), sensor_id=sensor_id)
     stop = stop_event()
     with open_session(settings) as session:
-        _run(DetectorService(session, detector, sensor_id=sensor_id, site=settings.site), stop)
+        _run(DetectorService(session, detector, sensor_id=sensor_id, site=settings.site,
+                             **service), stop)
 
 
 @click.command()
+@service_options()
 @session_options()
-def track(settings: SessionSettings) -> None:
+def track(settings: SessionSettings, service: dict) -> None:
     """Multi-sensor tracker: detections of every sensor in, person tracks out."""
     from netrobot.perception.services import TrackerService
     from netrobot.perception.tracker import Tracker
 
     stop = stop_event()
     with open_session(settings) as session:
-        _run(TrackerService(session, Tracker(), site=settings.site), stop)
+        _run(TrackerService(session, Tracker(), site=settings.site, **service), stop)
 
 
 @click.command()

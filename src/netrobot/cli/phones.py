@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event
 
 _file = click.Path(exists=True, dir_okay=False, path_type=Path)
 
@@ -23,9 +23,11 @@ _file = click.Path(exists=True, dir_okay=False, path_type=Path)
               help="Bearer token of POST /api/assign (default: assignments disabled).")
 @click.option("--tls-cert", type=_file, help="PEM certificate: serve HTTPS/WSS.")
 @click.option("--tls-key", type=_file, help="PEM private key of --tls-cert.")
+@service_options(speed=False)
 @session_options()
 def phones(host: str, port: int, enrol_code: str | None, admin_token: str | None,
-           tls_cert: Path | None, tls_key: Path | None, settings: SessionSettings) -> None:
+           tls_cert: Path | None, tls_key: Path | None, settings: SessionSettings,
+           service: dict) -> None:
     """Serve the phone page and publish every phone utterance on the bus.
 
     Phones open the printed link (show it as a QR code), register with the enrolment code,
@@ -40,8 +42,8 @@ def phones(host: str, port: int, enrol_code: str | None, admin_token: str | None
                                admin_token=admin_token, tls_cert=tls_cert, tls_key=tls_key)
     stop = stop_event()
     with open_session(settings) as session, \
-            PhoneIngestService(session, config, site=settings.site) as service:
-        click.echo(f"phones: open {service.enrol_url}", err=True)
+            PhoneIngestService(session, config, site=settings.site, **service) as ingest:
+        click.echo(f"phones: open {ingest.enrol_url}", err=True)
         if enrol_code is None:
             click.echo(f"phones: enrolment code {config.enrol_code}", err=True)
         if admin_token is None:

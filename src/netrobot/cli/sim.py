@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event
 from netrobot.cli.paths import OUTPUT_FILE
 from netrobot.recording.writer import check_output
 from netrobot.shop.site import load_site
@@ -62,6 +62,7 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
 @click.option("--site", default=None, metavar="NAME|FILE",
               help="Simulate the scenario's people in this site (a shipped site's name or a "
                    "site file; default: the scenario's own site).")
+@service_options(speed=False)
 @session_options(site=False)
 def simulate(
     scenario: str,
@@ -75,6 +76,7 @@ def simulate(
     speed: float,
     site: str | None,
     settings: SessionSettings,
+    service: dict,
 ) -> None:
     """Simulate human-human shop interactions with sensors, phones and ground truth.
 
@@ -88,7 +90,7 @@ def simulate(
     if site is not None:
         shop = shop.in_site(load_site(site))
     if live:
-        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings)
+        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings, service)
         return
     from netrobot.sim.batch import simulate_to_mcap
 
@@ -122,6 +124,7 @@ def _run_live(
     rate_hz: float | None,
     speed: float,
     settings: SessionSettings,
+    service: dict,
 ) -> None:
     from netrobot.sim.live import LiveSimulator
 
@@ -135,6 +138,7 @@ def _run_live(
             depth=depth,
             speed=speed,
             rate_hz=rate_hz,
+            **service,
         )
         with simulator:
             while not (stop.wait(0.2) or simulator.finished.is_set()):

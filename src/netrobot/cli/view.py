@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event
 from netrobot.shop.site import Site
 
 
@@ -21,9 +21,10 @@ from netrobot.shop.site import Site
               help="Trained model directory whose learned stop locations are drawn.")
 @click.option("--depth-hz", type=float, default=5.0, show_default=True,
               help="Most depth images per sensor and second (0 = every frame).")
+@service_options(speed=False)
 @session_options(site_description=True)
 def view(host: str, port: int, no_shop: bool, model_dir: Path | None, depth_hz: float,
-         site: Site, settings: SessionSettings) -> None:
+         site: Site, settings: SessionSettings, service: dict) -> None:
     """Serve the site to Foxglove over the foxglove-sdk WebSocket server.
 
     People, robot, stop locations and formations as a 3D scene (frame 'world'), depth frames
@@ -40,7 +41,7 @@ def view(host: str, port: int, no_shop: bool, model_dir: Path | None, depth_hz: 
     stop = stop_event()
     with open_session(settings) as session:
         bridge = FoxgloveBridge(session, site=settings.site if no_shop else site, host=host,
-                                port=port, stops=stops, depth_hz=depth_hz)
+                                port=port, stops=stops, depth_hz=depth_hz, **service)
         with bridge:
             click.echo(f"Foxglove: connect to {bridge.url}", err=True)
             link = bridge.app_url()

@@ -7,7 +7,8 @@ in-process on in-process peers and ``netrobot demo`` runs each as its own proces
 * the robot: a :class:`~netrobot.robot.RobotClient` around a
   :class:`~netrobot.robot.RobotController` for the site, its clock scaled by ``speed`` like
   the world's;
-* the learned shopkeeper: segmentation, formation and behaviour services;
+* the learned shopkeeper: segmentation, formation and behaviour services, judging stamps by
+  the simulated shop's timeline (:class:`~netrobot.clock.ServiceClock` at ``speed``);
 * a :class:`~netrobot.demo.transcript.Transcript` of customer and robot actions.
 """
 
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 
 import zenoh
 
+from netrobot.clock import ServiceClock
 from netrobot.demo.transcript import Transcript
 from netrobot.learning.model import ShopkeeperModel
 from netrobot.learning.services import BehaviourService, FormationService, SegmentationService
@@ -39,6 +41,7 @@ def make_robot(session: zenoh.Session, site: Site, model: ShopkeeperModel | None
     controller = RobotController.from_site(
         site, robot_id=robot_id, stop_centres=stops.centres_by_name() if stops else None)
     kwargs.setdefault("site", site)
+    kwargs.setdefault("clock", ServiceClock(speed=speed))  # the simulated shop's timeline
     return RobotClient(session, controller, speed=speed, **kwargs)  # type: ignore[arg-type]
 
 
@@ -59,10 +62,11 @@ def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
     robot, learned services), started; stopped on exit."""
     s_world, s_robot, s_learn = (list(sessions) * 3)[:3]
     site = scenario.site
+    timeline = {"site": site, "clock": ServiceClock(speed=speed)}  # the simulated shop's
     services: list[Service] = [
-        SegmentationService(s_learn, model, track_kind=track_kind, site=site),
-        FormationService(s_learn, model, track_kind=track_kind, site=site),
-        BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind, site=site),
+        SegmentationService(s_learn, model, track_kind=track_kind, **timeline),
+        FormationService(s_learn, model, track_kind=track_kind, **timeline),
+        BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind, **timeline),
     ]
     robot = make_robot(s_robot, site, model, robot_id=robot_id, speed=speed)
     world = RobotWorld(s_world, scenario, plans, robot_id=robot_id, seed=seed, speed=speed,

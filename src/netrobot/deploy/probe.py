@@ -7,7 +7,8 @@ session receives. It needs no fixed sleeps: the probe client first puts a *barri
 on ``netrobot/<site>/system/probe/<nonce>`` (open to every authenticated host) until the
 observer sees one, so the route exists, then the marked samples, then a second barrier;
 Zenoh keeps one session's samples in order, so when the second barrier arrives every
-marked sample that the router let through has arrived too.
+marked sample that the router let through has arrived too. :func:`probe_token` does the
+same for a liveliness token: does a token the client declares reach the observer?
 """
 
 from __future__ import annotations
@@ -94,10 +95,25 @@ def _config(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
     return conf
 
 
+def _tokens_seen(observer: zenoh.Session, keys: Sequence[str], timeout_s: float) -> int:
+    """How many of the liveliness tokens on ``keys`` the observer sees (asked until every
+    one is seen or ``timeout_s`` passed: a refused token never shows up)."""
+    deadline = time.monotonic() + timeout_s
+    seen: set[str] = set()
+    while keys and len(seen) < len(set(keys)) and time.monotonic() < deadline:
+        for key in set(keys) - seen:
+            replies = observer.liveliness().get(key, timeout=0.2)
+            if any(r.ok is not None for r in replies):
+                seen.add(key)
+        time.sleep(0.05)
+    return len(seen)
+
+
 def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
                        observer: zenoh.Session, keys: Sequence[str], *, site: str,
                        count: int = 5, timeout_s: float = 5.0,
-                       connect_timeout_ms: int = 2000) -> ProbeResult:
+                       connect_timeout_ms: int = 2000,
+                       liveliness: Sequence[str] = ()) -> ProbeResult:
     """Put ``count`` marked samples on each of ``keys`` (concrete keys) from a client opened
     with ``attacker`` (a dict such as :func:`tamper` returns, a JSON5 file, or a
     ``zenoh.Config``, which gets a finite ``connect/timeout_ms`` inserted)
@@ -106,7 +122,9 @@ def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
 
     ``timeout_s`` bounds each wait for a barrier; the probe takes about the connection time
     when the router refuses the client, a few round trips when it admits it, and at most
-    ``2 * timeout_s`` when it admits it but routes nothing from it.
+    ``2 * timeout_s`` when it admits it but routes nothing from it. ``liveliness``: keys the
+    client also declares a liveliness token on, each counted in ``sent`` and, when the
+    observer sees it, in ``accepted`` (a refused token costs ``timeout_s``).
     """
     nonce = uuid.uuid4().hex
     mark = PROBE_MARK + nonce.encode() + b" "
@@ -146,7 +164,11 @@ def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
         except zenoh.ZError as exc:
             return ProbeResult(False, 0, 0, False, str(exc).split(" at /")[0])
         try:
+            tokens = [session.liveliness().declare_token(k) for k in liveliness]
             routed = wait_barrier(b"before", session)
+            if routed:  # the declarations went ahead of the barrier
+                with lock:
+                    accepted += _tokens_seen(observer, liveliness, timeout_s)
             for key in keys:
                 for i in range(count):
                     session.put(key, mark + str(i).encode())
@@ -154,10 +176,12 @@ def probe_unauthorised(attacker: zenoh.Config | Mapping[str, Any] | str | Path,
                 wait_barrier(b"after", session)
             else:  # nothing routed from it at all: give stragglers a moment
                 time.sleep(min(0.5, timeout_s))
+            for token in tokens:
+                token.undeclare()
         finally:
             session.close()
         with lock:
-            return ProbeResult(True, len(keys) * count, accepted, routed)
+            return ProbeResult(True, len(keys) * count + len(liveliness), accepted, routed)
     finally:
         for sub in subscribers:
             sub.undeclare()
@@ -167,8 +191,10 @@ def attack_site(workdir: str | Path, *, timeout_s: float = 2.0) -> dict[str, Pro
     """A secured site on loopback (site CA, passwords, mutual TLS, default-deny ACL, the
     router as its own process), attacked every way the security tests try: wrong password,
     unknown user, another host's password, plain TCP, no client certificate, a certificate
-    of another CA, and the robot putting where its ACL forbids. Name -> what got through;
-    ``ALLOWED`` is the baseline: the robot's put on its own state, which must arrive."""
+    of another CA, the robot putting on the tracker's keys, and the robot passing for the
+    hub's recorder (its liveliness token, its health). Name -> what got through;
+    ``ALLOWED`` is the baseline: the robot's put on its own state and its own service's
+    token and health, which must arrive."""
     import signal
     import subprocess
 
@@ -192,9 +218,12 @@ def attack_site(workdir: str | Path, *, timeout_s: float = 2.0) -> dict[str, Pro
         security=SecuritySpec(tls=True, auth=True, certs_dir=str(workdir / "certs"),
                                        secrets_dir=str(workdir / "secrets")),
         hosts={"hub": HostSpec(address="127.0.0.1", port=free_port(), services=[
-                   ServiceSpec(name="router", command="router")]),
-               "robot": HostSpec(address="127.0.0.1")},
-        acl={"robot": AclSpec(put=["robot/state/robot-1"])}))
+                   ServiceSpec(name="router", command="router"),
+                   ServiceSpec(name="recorder", command="record"),
+                   ServiceSpec(name="tracker", command="track")]),
+               "robot": HostSpec(address="127.0.0.1", services=[
+                   ServiceSpec(name="robot", command="robot", args=["--id", "robot-1"])])},
+        acl={"robot": AclSpec(subscribe=["behaviour/action/robot-1"])}))
     security.write_certs(topology, workdir / "certs")
     security.write_secrets(topology, workdir / "secrets")
     elsewhere = Topology(site="elsewhere", router="hub", hosts=dict(topology.hosts))
@@ -214,7 +243,14 @@ def attack_site(workdir: str | Path, *, timeout_s: float = 2.0) -> dict[str, Pro
         "no client certificate": tamper(robot, no_client_cert=True),
         "certificate of another CA": tamper(robot, cert=str(other / "robot.pem"),
                                             key=str(other / "robot.key")),
-        "put outside the acl": robot,
+        "put on the tracker's keys": robot,
+    }
+    root = f"{keyspace.ROOT}/{site}"
+    spoofs = {  # the robot passing for the hub's recorder
+        "liveliness token as another host's service": (
+            [], [f"{root}/system/alive/recorder/hub.recorder",
+                 f"{root}/system/alive/recorder/central"]),
+        "health as another host's service": ([f"{root}/system/health/hub.recorder"], []),
     }
     argv = service_argv(topology, "hub", topology.hosts["hub"].services[0], configs["router"])
     router = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
@@ -226,14 +262,20 @@ def attack_site(workdir: str | Path, *, timeout_s: float = 2.0) -> dict[str, Pro
         observer_settings = SessionSettings(
             mode="client", config_file=configs["hub"], site=site,
             overrides=("connect/timeout_ms:10000", "connect/exit_on_failure:true"))
-        forbidden = [f"{keyspace.ROOT}/{site}/perception/track/1"]
+        forbidden = [f"{root}/perception/track/1"]
         with open_session(observer_settings) as observer:
             out = {name: probe_unauthorised(config, observer, forbidden, site=site,
                                             timeout_s=timeout_s, connect_timeout_ms=1000)
                    for name, config in attacks.items()}
+            for name, (puts, tokens) in spoofs.items():
+                out[name] = probe_unauthorised(robot, observer, puts, site=site,
+                                               timeout_s=timeout_s, connect_timeout_ms=1000,
+                                               liveliness=tokens)
             out[ALLOWED] = probe_unauthorised(
-                robot, observer, [f"{keyspace.ROOT}/{site}/robot/state/robot-1"], site=site,
-                timeout_s=timeout_s, connect_timeout_ms=1000)
+                robot, observer, [f"{root}/robot/state/robot-1",
+                                  f"{root}/system/health/robot.robot"], site=site,
+                timeout_s=timeout_s, connect_timeout_ms=1000,
+                liveliness=[f"{root}/system/alive/robot/robot.robot"])
             return out
     finally:
         router.send_signal(signal.SIGINT)

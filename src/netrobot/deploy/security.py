@@ -12,10 +12,15 @@ Three layers, each switched on by the topology's ``security`` / ``acl``:
   secrets``). Zenoh reads a client's password only from its config, so the rendered
   ``client.json5`` holds it (written 0600).
 * **access control** (``acl``): on the router, default deny. A host listed in ``acl`` may
-  publish (put, delete, liveliness tokens, queryables and their replies) on its ``put``
-  keys and read (subscribe, query, liveliness subscribe / query, and receive those) on its
-  ``subscribe`` keys; ``netrobot/<site>/system/**`` (liveliness, health) is open to every
-  host, and a host not listed may do anything. Keys in ``acl`` are relative to
+  publish (put, delete, liveliness tokens, queryables and their replies) only on the keys
+  of its own services (:mod:`netrobot.deploy.manifest`: the tracker's host on
+  ``perception/track/*``, a detector's on its sensor's detections, each service's host on
+  that service's liveliness token and health), plus its ``put`` keys, which may not touch
+  another host's service keys nor ``system/**``; it may read (subscribe, query, liveliness
+  subscribe / query, and receive those) on its ``subscribe`` keys and on
+  ``netrobot/<site>/system/**``, so ``netrobot status`` sees every service but no host can
+  pass for another's (any host may put on ``system/probe/*``, which no service reads: the
+  security probes' barriers). A host not listed may do anything. Keys in ``acl`` are relative to
   ``netrobot/<site>/``.
 
 Zenoh 1.x ACL facts this relies on (checked against zenoh 1.10): a rule matches a message
@@ -47,6 +52,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from netrobot import keys
+from netrobot.deploy import manifest
 from netrobot.deploy.topology import Topology
 from netrobot.errors import ConfigError
 
@@ -65,6 +71,9 @@ READ_MESSAGES = ["declare_liveliness_subscriber", "declare_subscriber", "livelin
 DELIVERED_MESSAGES = ["delete", "liveliness_token", "put", "reply"]
 """What the router sends a host on its ``subscribe`` keys (egress)."""
 ALL_MESSAGES = sorted({*WRITE_MESSAGES, *READ_MESSAGES, "query"})
+PROBE_KEYS = "system/probe"
+"""Where any authenticated host may put (:mod:`netrobot.deploy.probe`'s barriers): no service
+reads these keys, so a put there claims nothing."""
 
 
 # -- paths -----------------------------------------------------------------------------------
@@ -173,16 +182,17 @@ def access_control(topology: Topology) -> dict[str, Any] | None:
                 "messages": messages, "key_exprs": key_exprs}
 
     rules = [
-        {"id": "system", "permission": "allow", "flows": ["egress", "ingress"],
-         "messages": ALL_MESSAGES, "key_exprs": [system]},
+        rule("system-read", "ingress", READ_MESSAGES, [system]),
+        rule("system-delivered", "egress", DELIVERED_MESSAGES, [system]),
+        rule("probe", "ingress", ["put"], [site_key(topology, f"{PROBE_KEYS}/*")]),
         rule("declarations", "egress", ["declare_queryable", "declare_subscriber"], ["**"]),
     ]
     subjects, policies = [], []
     for host in sorted(topology.acl):
         spec = topology.acl[host]
-        put = sorted({site_key(topology, k) for k in spec.put})
+        put = sorted({site_key(topology, k) for k in put_keys(topology, host)})
         sub = sorted({site_key(topology, k) for k in spec.subscribe})
-        ids = ["system", "declarations"]
+        ids = ["system-read", "system-delivered", "probe", "declarations"]
         if put:
             rules.append(rule(f"{host}-put", "ingress", WRITE_MESSAGES, put))
             rules.append(rule(f"{host}-queried", "egress", ["query"], put))
@@ -202,6 +212,27 @@ def access_control(topology: Topology) -> dict[str, Any] | None:
         policies.append({"id": "unrestricted", "rules": ["unrestricted"], "subjects": free})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
+
+
+def put_keys(topology: Topology, host: str) -> list[str]:
+    """What ``host`` may put on: its services' keys and its ``acl`` ``put`` keys, which may
+    neither touch ``system/**`` nor another host's service keys (a :class:`ConfigError`
+    names the clash)."""
+    own = manifest.host_keys(topology, host)
+    extra = topology.acl[host].put if host in topology.acl else []
+    others = {k: f"{h}/{s.name}" for h in topology.hosts if h != host
+              for s in topology.hosts[h].services if s.command in manifest.MANIFESTS
+              for k in manifest.service_keys(topology, h, s)}
+    for key in extra:
+        mine = zenoh.KeyExpr(site_key(topology, key))
+        if mine.intersects(zenoh.KeyExpr(site_key(topology, "system/**"))):
+            raise ConfigError(f"acl: {host} may not put on {key!r}: liveliness and health "
+                              f"keys are each service's own, given by the topology")
+        for theirs, owner in sorted(others.items()):
+            if mine.intersects(zenoh.KeyExpr(site_key(topology, theirs))):
+                raise ConfigError(f"acl: {host} may not put on {key!r}: it includes "
+                                  f"{theirs!r}, which service {owner} publishes")
+    return sorted({*own, *extra})
 
 
 # -- certificates ----------------------------------------------------------------------------

@@ -17,14 +17,16 @@ A topology is YAML (``deploy/shop.yaml`` is the shipped example)::
         address: 10.0.0.2
         services:
           - {name: tracker, command: track}
-    acl:                            # what each host's user may put / subscribe to
-      sensors-1: {put: ["perception/**"], subscribe: ["perception/**"]}
+    acl:                            # what each host's user may subscribe to (and put on)
+      sensors-1: {subscribe: ["perception/**"]}
 
 Every service runs ``netrobot <command> <args>`` with the host's rendered Zenoh config
-(``--config``) and the site (``--site``); a host's services connect to the router as Zenoh
-clients, the router host's as well (through loopback). Keys in ``acl`` are relative to
-``netrobot/<site>/``; ``system/**`` (liveliness, health) is always allowed, so ``netrobot
-status`` sees every service. Pure data and validation: no I/O beyond reading the file.
+(``--config``), the site (``--site``) and its instance name ``<host>.<name>``; a host's
+services connect to the router as Zenoh clients, the router host's as well (through
+loopback). Keys in ``acl`` are relative to ``netrobot/<site>/``; a listed host puts on its
+own services' keys (:mod:`netrobot.deploy.manifest`) and any extra ``put`` keys, and reads
+``system/**`` (liveliness, health), so ``netrobot status`` sees every service. Pure data and
+validation: no I/O beyond reading the file.
 """
 
 from __future__ import annotations
@@ -88,7 +90,8 @@ class Topology(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     hosts: dict[str, HostSpec]
     security: SecuritySpec = SecuritySpec()
     acl: dict[str, AclSpec] = {}
-    """Per host user; a host not listed may put and subscribe anything (no ACL for it)."""
+    """Per host user; a host not listed may put and subscribe anything (no ACL for it). A
+    listed host's ``put`` adds to its services' own keys (never another host's)."""
 
     @property
     def site_name(self) -> str:

@@ -28,7 +28,7 @@ Around it:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, TypeVar
 
@@ -128,17 +128,22 @@ def nearest(candidates: Sequence[L], near: _Located | None) -> L | None:
 class Presence:
     """Who is in the shop, where, and on which side, as of the newest track sample."""
 
-    def __init__(self, *, robot_id: str | None = None) -> None:
+    def __init__(self, *, robot_id: str | None = None,
+                 now_of: Callable[[int, int], int] = max) -> None:
+        """``now_of(now_ns, stamp_ns)``: "now" after a sample (the newest stamp seen; a live
+        service's :meth:`~netrobot.clock.ServiceClock.latest` keeps it from running ahead of
+        the service's clock)."""
         self.robot_id = robot_id
         self.roles = Roles()
         self.seen: dict[int, Seen] = {}
         self.now_ns = 0
+        self._now_of = now_of
 
     def see(self, track: PersonTrack) -> list[int]:
         """Take a track sample; returns the tracks that have left because of it (this one
         when it is ``lost``, and any not heard of for :data:`EXPIRE_S`)."""
         self.roles.see_track(track)
-        self.now_ns = max(self.now_ns, track.stamp_ns)
+        self.now_ns = self._now_of(self.now_ns, track.stamp_ns)
         gone = []
         if track.state == "lost":
             gone.append(track.track_id)
@@ -292,10 +297,11 @@ class OnlineRows:
     def __init__(self, products: Mapping[str, tuple[float, float]], *,
                  stops: StopLocations | None = None, robot_id: str | None = None,
                  formation_config: FormationConfig | None = None,
-                 segment_params: Mapping[str, float] | None = None) -> None:
+                 segment_params: Mapping[str, float] | None = None,
+                 now_of: Callable[[int, int], int] = max) -> None:
         self.stops = stops
         self.segment_params = dict(segment_params or {})
-        self.presence = Presence(robot_id=robot_id)
+        self.presence = Presence(robot_id=robot_id, now_of=now_of)
         self.formation = ShopFormation(self.presence, products, formation_config, stops=stops)
         self.interactions: dict[int, Interaction] = {}
         self.started = 0

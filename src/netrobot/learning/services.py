@@ -20,7 +20,10 @@ cores, so that what the robot sees online is what the model was trained on offli
 
 Common rules:
 
-* Time is the samples' ``stamp_ns`` (so a replay at any rate behaves as the live shop did).
+* Time is the samples' ``stamp_ns`` (so a replay at any rate behaves as the live shop did),
+  judged by the service's own :class:`~netrobot.clock.ServiceClock`: a sample stamped too far
+  ahead of it or behind it is refused (``invalid.clock``), and "now" is the newest stamp
+  seen, never later than that clock.
 * Samples are decoded in Zenoh's callback and handed, in arrival order, to one worker
   thread per service (:meth:`~netrobot.service.Service.follow`).
 * Bad samples never stop a service: undecodable ones are counted ``invalid.<reason>``, a
@@ -271,7 +274,7 @@ class SegmentationService(ModelService):
         if not self._good_track(track):
             return
         self.roles.see_track(track)
-        self._now_ns = max(self._now_ns, track.stamp_ns)
+        self._now_ns = self.clock.latest(self._now_ns, track.stamp_ns)
         if track.state == "lost":
             self._close(track.track_id)
         else:
@@ -371,7 +374,7 @@ class FormationService(ModelService):
         super().__init__(session, model, **kwargs)
         self.track_kind = track_kind
         self.products = site_products(self, products)
-        self.presence = Presence()
+        self.presence = Presence(now_of=self.clock.latest)
         self.roles = self.presence.roles
         self.formation = ShopFormation(self.presence, self.products, config, stops=self.stops)
 
@@ -493,7 +496,7 @@ class BehaviourService(ModelService):
         self.track_kind = track_kind
         self.on_turn = on_turn
         self.rows = OnlineRows(site_products(self, products), stops=self.stops,
-                               robot_id=robot_id)
+                               robot_id=robot_id, now_of=self.clock.latest)
         self.roles = self.rows.presence.roles
         self._actions = 0
         self.counters.track("interactions", lambda: self.rows.started)

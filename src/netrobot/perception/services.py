@@ -3,7 +3,9 @@
 A detector follows only its sensor's newest depth frame
 (:meth:`~netrobot.service.Service.follow_latest`: a newer frame replaces an unprocessed one,
 counted ``dropped``), so a slow detector sheds load instead of queueing latency. Bad frames
-are counted by reason and never stop the service.
+are counted by reason and never stop the service; so are frames whose stamp the service's
+clock does not believe (``invalid.clock``): one frame stamped in 2065 would otherwise become
+the tracker's "now" and age every real frame after it.
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ class DetectorService(Service):
 
     def process(self, raw: RawSample) -> None:
         header, pixels = codec.decode_depth(raw.wire, key=raw.key)
+        if not self.clock.admits(header.stamp_ns):
+            raise SampleError("clock", f"frame stamped {header.stamp_ns}", key=raw.key)
         found = self.detector.detect(np.asarray(pixels), header.stamp_ns)
         self.publish("perception", "detections", self.sensor_id,
                      detection_message(self.sensor_id, header.stamp_ns, found))
@@ -124,6 +128,9 @@ class TrackerService(Service):
             assert isinstance(message, PersonDetections)
         except (SampleError, AssertionError) as exc:
             self.counters.incr(f"invalid.{getattr(exc, 'reason', 'schema')}")
+            return
+        if not self.clock.admits(message.stamp_ns):
+            self.counters.incr("invalid.clock")
             return
         with self._lock:
             tracks = self.tracker.update(detections_of(message), message.stamp_ns,

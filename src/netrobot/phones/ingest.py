@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import msgspec
 
-from netrobot.messages import AsrUtterance
+from netrobot.messages import LABEL_PATTERN, LANGUAGE_PATTERN, AsrUtterance
 from netrobot.phones.clock import tap_refusal
 from netrobot.phones.rejection import RejectError
 
@@ -26,8 +26,9 @@ MAX_NAME_CHARS = 64
 MAX_PHONE_MS = 1e14
 """Phone times are ms since the Unix epoch; anything past the year 5000 is not a clock."""
 
-_ID = re.compile(r"^[\x21-\x7e]{1,128}$")
-_LANGUAGE = re.compile(r"^[A-Za-z]{2,8}(-[A-Za-z0-9]{1,8}){0,4}$")
+_ID = re.compile(r"[\x21-\x7e]{1,128}")
+_LANGUAGE = re.compile(LANGUAGE_PATTERN)
+_LABEL = re.compile(LABEL_PATTERN)
 
 
 _decoder = msgspec.json.Decoder()
@@ -52,7 +53,7 @@ def decode_json(data: bytes | str, max_bytes: int) -> dict[str, Any]:
 def readable_id(obj: object) -> str | None:
     """The message's ``id`` when it is a plausible one, for error replies."""
     value = obj.get("id") if isinstance(obj, dict) else None
-    return value if isinstance(value, str) and _ID.match(value) else None
+    return value if isinstance(value, str) and _ID.fullmatch(value) else None
 
 
 class UtteranceIn(msgspec.Struct, kw_only=True):
@@ -111,12 +112,14 @@ def parse_utterance(
     ``offset_ms`` is phone minus server (None: no estimate, times are taken as they are);
     a tap that cannot be real next to ``received_ns`` (server ns) is ``implausible_time``
     (:func:`netrobot.phones.clock.tap_refusal`). ``track_id`` is left None: the association
-    is the caller's.
+    is the caller's. A tap cannot have ended after it arrived: when its times on the server
+    clock say so (an offset error), both move back so that it ends on receipt, and no
+    service refuses it as stamped ahead of its clock.
     """
     if not isinstance(obj, dict):
         raise RejectError("malformed", "an utterance is a JSON object")
     u: UtteranceIn = _convert(obj, UtteranceIn, "utterance")
-    if not _ID.match(u.id):
+    if not _ID.fullmatch(u.id):
         raise RejectError("malformed", f"id must be 1-{MAX_ID_CHARS} printable ASCII characters "
                           "(a uuid)")
     uid = u.id
@@ -141,7 +144,7 @@ def parse_utterance(
     if any(len(a) > MAX_TEXT_CHARS for a in u.alternatives):
         raise RejectError("malformed", f"an alternative longer than {MAX_TEXT_CHARS} "
                           "characters", id=uid)
-    if not _LANGUAGE.match(u.language):
+    if not _LANGUAGE.search(u.language):
         raise RejectError("malformed", "language must be a BCP 47 tag such as en-US", id=uid)
     offset = 0.0 if offset_ms is None else _finite(offset_ms, "offset", uid)
     start_ns = round((start - offset) * 1e6)
@@ -151,6 +154,8 @@ def parse_utterance(
     why = tap_refusal(start_ns, end_ns, received_ns)
     if why is not None:
         raise RejectError("implausible_time", why, id=uid)
+    if end_ns > received_ns:  # after its own arrival: an offset error, never on the bus
+        start_ns, end_ns = start_ns - (end_ns - received_ns), received_ns
     return AsrUtterance(
         stamp_ns=end_ns,
         frame_id="world",
@@ -175,6 +180,8 @@ def parse_registration(obj: dict[str, Any]) -> RegistrationIn:
     r: RegistrationIn = _convert(obj, RegistrationIn, "registration")
     if r.display_name is not None and len(r.display_name) > MAX_NAME_CHARS:
         raise RejectError("malformed", f"display_name longer than {MAX_NAME_CHARS} characters")
+    if r.display_name is not None and not _LABEL.search(r.display_name):
+        raise RejectError("malformed", "display_name must be text without control characters")
     if r.spot is not None and not all(math.isfinite(v) for v in r.spot):
         raise RejectError("malformed", "spot must be [x, y] in metres, finite")
     return r

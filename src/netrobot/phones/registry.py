@@ -23,7 +23,7 @@ from typing import Any
 
 from netrobot.phones.rejection import RejectError
 
-DEVICE_ID = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+DEVICE_ID = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
 ROLES = ("customer", "shopkeeper")
 MAX_TOKEN_CHARS = 256
 MEMORY_IDS = 4096
@@ -161,7 +161,7 @@ class DeviceRegistry:
         """
         if not self.check_code(code):
             raise RejectError("unauthorised", "wrong enrolment code: open the link the shop shows")
-        if not isinstance(device_id, str) or not DEVICE_ID.match(device_id):
+        if not isinstance(device_id, str) or not DEVICE_ID.fullmatch(device_id):
             raise RejectError("malformed", "device_id must be 1-64 of A-Z a-z 0-9 _ . -")
         if role not in ROLES:
             raise RejectError("malformed", f"role must be one of {', '.join(ROLES)}")

@@ -296,6 +296,8 @@ class PhoneServer:
                 ack["text"] = device.accepted.get(uid) or ""
             return ack
         utterance = parse_utterance(obj, device, offset_ms, received_ns)
+        if utterance.tap_end_ns == received_ns:  # moved back: the phone's clock is off
+            self.counters.incr("clock_corrected")
         sent = self.backend.publish_utterance(utterance)
         device.accepted.remember(utterance.utterance_id, sent.text)
         self.counters.incr("accepted")

@@ -121,7 +121,7 @@ class PhoneIngestService(Service):
                               f"{self.config.port}: {self._error}") from self._error
         self._subscriber = subscribe_samples(
             self.session, keys.kind_expr("perception", "track", site=self.site),
-            self._on_track, counters=self._track_counters)
+            self._on_track, counters=self._track_counters, clock=self.clock)
         log.info("%s serving phones at %s", self.instance, self.url)
 
     def teardown(self) -> None:

@@ -2,6 +2,12 @@
 
 Written by hand because generic CDR serialisers walk ``uint8[]`` element by element; here the
 pixels are one slice, so encoding and decoding a 512x424 frame is a single memory copy.
+
+ROS 2 declares ``builtin_interfaces/Time.sec`` as ``int32``, which ends in January 2038.
+Stamps are written as the seconds' unsigned 32-bit value instead: the same bytes as ROS 2
+until 2038, and right to 2106 for any reader that takes them as unsigned (this one does), so
+every stamp the schemas allow (up to 2100) is written; the MCAP ``publish_time`` beside it
+carries the full stamp in any case.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ def _cdr_string(value: str, offset: int) -> tuple[bytes, int]:
 def encode_image(image: Image) -> bytes:
     """CDR bytes (little-endian, with encapsulation header) of one image."""
     sec, nanosec = divmod(image.stamp_ns, 1_000_000_000)
-    parts = [struct.pack("<iI", sec, nanosec)]
+    parts = [struct.pack("<II", sec, nanosec)]
     offset = 8
     frame, offset = _cdr_string(image.frame_id, offset)
     parts.append(frame)
@@ -81,7 +87,7 @@ def decode_image(data: bytes) -> Image:
     if data[:4] != _ENCAPSULATION_LE:
         raise ValueError("not little-endian CDR: bad encapsulation header")
     buf = memoryview(data)
-    sec, nanosec = struct.unpack_from("<iI", buf, 4)
+    sec, nanosec = struct.unpack_from("<II", buf, 4)
     frame_id, offset = _read_string(buf, 8)  # offsets below are relative to byte 4
     offset += _pad(offset, 4)
     height, width = struct.unpack_from("<II", buf, 4 + offset)

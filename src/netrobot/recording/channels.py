@@ -17,7 +17,7 @@ import msgspec
 
 from netrobot import codec, keys, schemas
 from netrobot.errors import SampleError
-from netrobot.messages import DepthFrame
+from netrobot.messages import SAMPLE_TYPES, DepthFrame, Stamp
 from netrobot.recording import cdr
 
 META_ENCODING = "zenoh_encoding"
@@ -46,9 +46,10 @@ class ChannelSpec:
 
 
 class _Header(msgspec.Struct):
-    """Only the header fields: what an unvalidated recording still needs from a sample."""
+    """Only the header fields: what an unvalidated recording still needs from a sample (the
+    stamp bounded all the same, so that every recorded time fits the file's fields)."""
 
-    stamp_ns: int
+    stamp_ns: Stamp
     seq: int
 
 
@@ -134,12 +135,13 @@ def to_entry(
     if schema_name is None:
         schema_name = keys.schema_for_key(key)
     try:
+        if schema_name not in SAMPLE_TYPES:
+            raise SampleError(
+                "unknown_schema", f"encoding {encoding!r} names no known schema", key=key
+            )
+        codec.check_key(key, schema_name, mime)
         if schema_name == codec.DEPTH_SCHEMA:
             return _depth_entry(key, payload, encoding, attachment)
-        if schema_name is None:
-            raise SampleError("unknown_schema", f"encoding {encoding!r} names no schema", key=key)
-        if mime != codec.JSON_ENCODING:
-            raise SampleError("bad_encoding", f"{schema_name} must be JSON, got {mime!r}", key=key)
         if validate:
             sample = codec.decode_json(payload, schema_name, key=key)
             stamp_ns, seq = sample.stamp_ns, sample.seq

@@ -129,22 +129,20 @@ class ChunkedWriter:
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
     ) -> None:
-        """Append one message record to the open chunk; ``*_time`` in ns since the epoch."""
+        """Append one message record to the open chunk; ``*_time`` in ns since the epoch.
+
+        A value that does not fit its field raises ``struct.error`` before anything changes,
+        so the chunk and its index stay consistent and the caller may go on writing.
+        """
+        header = _MESSAGE_HEADER.pack(
+            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time
+        )
         index = self._indexes.get(channel_id)
         if index is None:
             index = self._indexes[channel_id] = array("Q")
         index.append(log_time)
         index.append(self._chunk_bytes)
-        self._parts.append(
-            _MESSAGE_HEADER.pack(
-                Opcode.MESSAGE,
-                _MESSAGE_FIXED + len(data),
-                channel_id,
-                sequence,
-                log_time,
-                publish_time,
-            )
-        )
+        self._parts.append(header)
         self._parts.append(data)
         self._chunk_bytes += 31 + len(data)
         if self._chunk_messages == 0:

@@ -5,6 +5,14 @@ bytes); one writer thread validates, maps and writes. When the queue is full the
 dropped, counted, reported in health and written into the file as a ``netrobot.drops``
 metadata record: never silent.
 
+No sample stops the recorder: one the writer cannot write (a value that fits no field of
+the file) is recorded raw on a ``netrobot.invalid`` channel (``unwritable``), and one
+stamped further ahead of this host's clock than any clock is wrong (``max_ahead_s``, a day)
+raw as ``clock``. Only when even raw bytes cannot be written is the writer itself broken:
+it stops, counts the sample ``dropped.unwritable``, health says ``error`` at once, and
+``netrobot record`` exits non-zero so its supervisor starts a fresh one. A recorder whose
+health says ``ok`` is writing.
+
 A recorder also says where its file may be missing data for another reason: while its
 session has no link to the rest of the bus (router killed, network down, or not linked yet
 when it started; :class:`netrobot.bus.link.LinkWatcher`), nothing arrives. Each such
@@ -31,8 +39,9 @@ from mcap.reader import make_reader
 from netrobot import keys
 from netrobot.bus.link import LinkChange, LinkWatcher
 from netrobot.bus.pubsub import RawSample, to_raw
+from netrobot.clock import ServiceClock
 from netrobot.files import os_reason, recording_problem
-from netrobot.recording.channels import to_entry
+from netrobot.recording.channels import Entry, invalid_entry, to_entry
 from netrobot.recording.writer import RecordingWriter, RotationPolicy
 from netrobot.service import Service
 
@@ -114,6 +123,9 @@ class RecorderConfig:
     max_queue: int = 200_000
     max_queue_bytes: int = 512 << 20
     validate: bool = True
+    max_ahead_s: float = 86_400.0
+    """A sample stamped further ahead of this host's clock is recorded raw as ``clock``: no
+    real clock is a day wrong, and no accelerated simulation runs a day ahead."""
 
 
 class Recorder(Service):
@@ -127,6 +139,9 @@ class Recorder(Service):
         on_failure: Callable[[BaseException], object] | None = None,
         **kwargs: object,
     ) -> None:
+        """``on_failure(exc)``: called (on the writer thread) once the writer has stopped for
+        good, after health said so: ``netrobot record`` then exits non-zero."""
+        kwargs.setdefault("clock", ServiceClock(ahead_s=config.max_ahead_s, behind_s=None))
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.config = config
         self.failure: BaseException | None = None
@@ -150,6 +165,7 @@ class Recorder(Service):
         self._subscribers: list[zenoh.Subscriber] = []
         self._thread: threading.Thread | None = None
         self._logged: set[tuple[str, str]] = set()
+        self._admitted_ns = 0  # the latest stamp the clock admitted (writer thread)
         self._link_events: collections.deque[LinkChange] = collections.deque()
         self._link: LinkWatcher | None = None
         self._gap: dict[str, str] | None = None  # the open gap record, written by the writer
@@ -237,6 +253,8 @@ class Recorder(Service):
     def status(self) -> tuple[str, str]:
         if self.failure is not None:
             return "error", f"stopped recording: {self.failure_reason}"
+        if self._thread is not None and not self._thread.is_alive() and not self.stopping:
+            return "error", "not recording: the writer thread is gone"
         dropped = self.counters["dropped"]
         path = self.writer.path
         message = f"writing {path}" if path else "waiting for samples"
@@ -266,6 +284,7 @@ class Recorder(Service):
                 self._queue.clear()
                 self._queued_bytes = 0
             log.error("recorder %s stopped: %s", self.instance, self.failure_reason)
+            self.publish_health()  # at once, not at the next period: it records nothing now
             if self._on_failure is not None:
                 self._on_failure(exc)
 
@@ -308,25 +327,55 @@ class Recorder(Service):
         return batch
 
     def _write(self, raw: RawSample) -> None:
-        entry = to_entry(
-            raw.key,
-            raw.payload,
-            raw.encoding,
-            raw.attachment,
-            raw.receive_ns,
-            validate=self.config.validate,
-        )
-        reason = entry.channel.invalid
-        if reason is not None:
-            self.counters.incr(f"invalid.{reason}")
-            if (raw.key, reason) not in self._logged:
-                self._logged.add((raw.key, reason))
-                log.warning(
-                    "recording invalid sample raw (%s) on %s; further ones counted only",
-                    reason,
-                    raw.key,
-                )
-        self.writer.write(entry, raw.receive_ns)
+        try:
+            entry = to_entry(
+                raw.key,
+                raw.payload,
+                raw.encoding,
+                raw.attachment,
+                raw.receive_ns,
+                validate=self.config.validate,
+            )
+            if entry.channel.invalid is None and entry.publish_ns > self._admitted_ns:
+                entry = self._judge_stamp(raw, entry)
+            reason = entry.channel.invalid
+            if reason is not None:
+                self.counters.incr(f"invalid.{reason}")
+                if (raw.key, reason) not in self._logged:
+                    self._logged.add((raw.key, reason))
+                    log.warning(
+                        "recording invalid sample raw (%s) on %s; further ones counted only",
+                        reason,
+                        raw.key,
+                    )
+            self.writer.write(entry, raw.receive_ns)
+        except Exception as exc:  # one sample must never stop the recorder: keep it raw
+            self._write_unwritable(raw, exc)
+
+    def _judge_stamp(self, raw: RawSample, entry: Entry) -> Entry:
+        """The entry, or the sample raw as ``clock`` when it is stamped too far ahead (a stamp
+        no later than one admitted before is admitted without asking: the clock moves on)."""
+        if self.clock.admits(entry.publish_ns):
+            self._admitted_ns = entry.publish_ns
+            return entry
+        return invalid_entry(raw.key, raw.payload, raw.encoding, raw.attachment,
+                             raw.receive_ns, "clock")
+
+    def _write_unwritable(self, raw: RawSample, exc: Exception) -> None:
+        reason = "unwritable"
+        if (raw.key, reason) not in self._logged:
+            self._logged.add((raw.key, reason))
+            log.warning("recorder %s: cannot write a sample on %s as it is (%s: %s); "
+                        "recording it raw, further ones counted only", self.instance,
+                        raw.key, type(exc).__name__, exc)
+        entry = invalid_entry(raw.key, raw.payload, raw.encoding, raw.attachment,
+                              raw.receive_ns, reason)
+        try:
+            self.writer.write(entry, raw.receive_ns)
+        except BaseException:  # not even raw bytes: the writer itself is broken
+            self.counters.incr(f"dropped.{reason}")
+            raise
+        self.counters.incr(f"invalid.{reason}")
 
     def _report_drops(self) -> None:
         with self._lock:

@@ -7,7 +7,9 @@ customer's projected position (so it follows a customer who walks to another pro
 avoids the other tracked people. :class:`RobotClient` is the thin bus wiring around it:
 
 * subscribes ``behaviour/action/<robot_id>`` (the newest action wins; actions for another
-  robot or older than the current one are counted and ignored), ``perception/track/*``
+  robot or older than the current one are counted and ignored, and an action whose stamp
+  the robot's clock does not believe is refused, ``invalid.clock``, so that no future
+  stamp makes it ignore the real actions after it), ``perception/track/*``
   (people; the robot's own track, ``agent_id == robot_id``, is left out) and
   ``behaviour/customer_action/*`` (to know which track an action answers, via
   ``in_reply_to``);
@@ -30,6 +32,7 @@ import zenoh
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.clock import ServiceClock
 from netrobot.geometry import XY, Pose
 from netrobot.messages import CustomerAction, PersonTrack, RobotAction, RobotState
 from netrobot.robot.motion import MotionLimits, MotionState, Navigator, Obstacle
@@ -168,7 +171,9 @@ class RobotClient(Service):
                  period_s: float = 0.1, track_timeout_s: float = 1.5, speed: float = 1.0,
                  **kwargs: object) -> None:
         """``speed``: controller time per wall-clock second (a simulated shop run faster than
-        real time); the loop also ticks faster, by its square root, to keep steps short."""
+        real time); the loop also ticks faster, by its square root, to keep steps short, and
+        the robot's clock follows the simulated timeline at that speed."""
+        kwargs.setdefault("clock", ServiceClock(speed=None if speed == 1 else speed))
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.controller = controller
         self.robot_id = controller.robot_id
@@ -178,6 +183,7 @@ class RobotClient(Service):
         self.last_status: RobotStatus | None = None
         self._lock = threading.Lock()
         self._action: RobotAction | None = None
+        self._action_ns = 0  # the current action's stamp, never later than the clock
         self._tracks: dict[int, tuple[float, PersonTrack]] = {}
         self._answers: dict[str, int] = {}  # customer action id -> customer track id
         self._state_pub = SamplePublisher(
@@ -189,7 +195,7 @@ class RobotClient(Service):
         self.subscribers += [
             subscribe_samples(self.session, keys.key("behaviour", "action", self.robot_id,
                                                      site=site),
-                              self._on_action, counters=self.counters),
+                              self._on_action, counters=self.counters, clock=self.clock),
             subscribe_samples(self.session, keys.kind_expr("perception", "track", site=site),
                               self._on_track, counters=self.counters),
             subscribe_samples(self.session,
@@ -206,11 +212,12 @@ class RobotClient(Service):
         if action.robot_id != self.robot_id:
             self.counters.incr("ignored.other_robot")
             return
+        stamp = self.clock.capped(action.stamp_ns)
         with self._lock:
-            if self._action is not None and action.stamp_ns < self._action.stamp_ns:
+            if self._action is not None and stamp < self._action_ns:
                 self.counters.incr("ignored.stale_action")
                 return
-            self._action = action
+            self._action, self._action_ns = action, stamp
         self.counters.incr("actions")
 
     def _on_track(self, key: str, track: object) -> None:
