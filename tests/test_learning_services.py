@@ -424,7 +424,8 @@ def test_the_rows_served_online_are_the_rows_trained_on_offline(world, zenoh_pee
     player_peer, service_peer = zenoh_peers(2, site=SITE)
     served: list = []
     behaviour = BehaviourService(service_peer, model, track_kind="truth", site=SITE,
-                                 products=PRODUCTS, on_turn=lambda row, _: served.append(row))
+                                 products=PRODUCTS, on_turn=lambda row, _: served.append(row),
+                                 clock=ServiceClock(speed=REPLAY_RATE))
     with behaviour:
         _await_subscribers(player_peer, SITE, ("truth", "track"), ("speech", "utterance"))
         Player(player_peer, world["replay"], PlayOptions(rate=REPLAY_RATE)).run()

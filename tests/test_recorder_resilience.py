@@ -177,14 +177,14 @@ def test_a_broken_writer_says_so_at_once(zenoh_peers, tmp_path):
     config = RecorderConfig(output=tmp_path / "rec.mcap", key_exprs=(keys.site_root(SITE),),
                             rotation=RotationPolicy(max_duration_s=0.2), flush_interval_s=0.1)
     recorder = Recorder(recorder_peer, config, site=SITE, health_period_s=30.0,
-                        on_failure=lambda: failed.append(time.monotonic()))
+                        on_failure=lambda exc: failed.append(time.monotonic()))
     with recorder:
         _markers(publisher_peer, 5)
         wait_until(lambda: recorder.counters["recorded"] == 5, what="the first file written")
         wait_until(lambda: recorder.writer.path is None, what="the first file rotated out")
         _markers(publisher_peer, 1)
         wait_until(lambda: failed, what="the writer's failure reported")
-        assert recorder.failure and "exists" in recorder.failure
+        assert "exists" in recorder.failure_reason
         wait_until(lambda: any(s.status == "error" for _, s in health), timeout=2,
                    what="an error health sample (not the 30 s period)")
         at, sample = next((t, s) for t, s in health if s.status == "error")
@@ -198,15 +198,15 @@ def test_a_broken_writer_says_so_at_once(zenoh_peers, tmp_path):
 def test_the_record_command_exits_non_zero_when_its_writer_breaks(tmp_path):
     """Its first file rotates out after 0.2 s and the next cannot be opened: the first sample
     after that (its own health, a second in) stops the writer, and the command ends with a
-    one-line error and exit code 1, for its supervisor to start a fresh recorder."""
+    one-line error and exit code 2, for its supervisor to start a fresh recorder."""
     (tmp_path / "rec_001.mcap").write_bytes(b"in the way")
     proc = subprocess.run(
         [sys.executable, "-m", "netrobot", "record", f"netrobot/{SITE}/**", "-o",
          str(tmp_path / "rec.mcap"), "--max-duration-s", "0.2", "--flush-interval-s", "0.1",
          "-l", loopback_endpoint(), "--site", SITE, "--duration", "30"],
         capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 1, proc.stderr
-    assert "Error: the recorder stopped recording: RecordingError:" in proc.stderr
+    assert proc.returncode == 2, proc.stderr
+    assert "error: recorder stopped after" in proc.stderr
     assert "rec_001.mcap exists" in proc.stderr and "Traceback" not in proc.stderr
 
 

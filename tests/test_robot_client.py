@@ -135,7 +135,7 @@ def test_a_future_stamped_action_does_not_make_the_robot_ignore_the_next(zenoh_p
     action stamped in 2065 made it deaf. Now its own clock judges: 2065 is refused, a stamp
     within the clock's tolerance ahead counts as now, and the next real action wins."""
     robot_peer, other_peer = zenoh_peers(2, site=SITE)
-    ctl = RobotController.from_scenario(SHOP)
+    ctl = RobotController.from_site(SHOP)
     with RobotClient(robot_peer, ctl, site=SITE) as client:
         key = keys.key("behaviour", "action", "robot", site=SITE)
         actions = SamplePublisher(other_peer, key, RobotAction.schema_name, source="behaviour")

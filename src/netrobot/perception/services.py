@@ -101,6 +101,7 @@ class TrackerService(Service):
         self._poses: dict[str, tuple[float, float]] = {}
         self._last_sent: dict[int, tuple[int, str]] = {}  # id -> (stamp_ns, state) last sent
         self._decoder = msgspec.json.Decoder(PersonDetections)
+        self._closed = False
 
     def setup(self) -> None:
         site = self.site
@@ -110,6 +111,10 @@ class TrackerService(Service):
             self.session.declare_subscriber(keys.kind_expr("robot", "state", site=site),
                                             self._on_robot),
         ]
+
+    def teardown(self) -> None:
+        with self._lock:  # a detections callback in flight finishes before the publishers go
+            self._closed = True
 
     def _on_robot(self, sample: zenoh.Sample) -> None:
         raw = to_raw(sample)
@@ -133,6 +138,8 @@ class TrackerService(Service):
             self.counters.incr("invalid.clock")
             return
         with self._lock:
+            if self._closed:  # a callback still in flight after stop(): nothing to publish on
+                return
             tracks = self.tracker.update(detections_of(message), message.stamp_ns,
                                          known_poses=dict(self._poses))
             for track in tracks:
