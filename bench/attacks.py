@@ -144,10 +144,11 @@ def recorder_attack(tmp: Path, poison: str | None) -> dict:
 # -- the learning services ------------------------------------------------------------------
 def services_attack(replay: list[Path], poison: str | None) -> dict:
     from netrobot.learning.services import BehaviourService, FormationService, SegmentationService
+    from netrobot.shop.site import load_site
 
     first = next(msg for msg in read_messages(replay, topics=["netrobot/*/truth/track/*"]))
     site = keys.parse(first.topic).site
-    kwargs = {"track_kind": "truth", "site": site}
+    kwargs = {"track_kind": "truth", "site": load_site(site)}
     if ServiceClock is not None:  # follow the replay's timeline, as a replay is run
         kwargs["clock"] = ServiceClock(speed=25.0)
     with local_peers(2, site=site) as (player_peer, service_peer):
@@ -186,9 +187,9 @@ def services_attack(replay: list[Path], poison: str | None) -> dict:
 # -- the robot --------------------------------------------------------------------------------
 def robot_attack(poison: str | None) -> dict:
     from netrobot.robot.client import RobotClient, RobotController
-    from netrobot.sim.scenario import load_scenario
+    from netrobot.shop.site import load_site
 
-    controller = RobotController.from_scenario(load_scenario("camera-shop"), robot_id="robot")
+    controller = RobotController.from_site(load_site("camera-shop"), robot_id="robot")
     with local_peers(2, site=SITE) as (robot_peer, peer), \
             RobotClient(robot_peer, controller, site=SITE) as client:
         key = keys.key("behaviour", "action", "robot", site=SITE)
@@ -368,7 +369,8 @@ def identity_attack(tmp: Path) -> dict:
 def phone_attack(lie_years: float) -> dict:
     import aiohttp
 
-    from netrobot.phones.service import PhoneIngestConfig, PhoneIngestService
+    from netrobot.phones.config import PhoneIngestConfig
+    from netrobot.phones.service import PhoneIngestService
 
     with local_peers(2, site=SITE) as (service_peer, listener):
         utterances = []
