@@ -86,3 +86,30 @@ def test_same_file_content_as_the_mcap_library_writer(tmp_path, compression, bac
     assert [c["count"] for c in js_ours["channels"]] == [c["count"] for c in js_theirs["channels"]]
     [streamed] = check_with_mcap_core(ours, stream=True)
     assert streamed["ok"] and streamed["messageCount"] == 3000
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_chunks_compressed_in_parallel_stay_in_file_order(tmp_path, workers):
+    """Hundreds of small chunks through the compression pool (one worker falls behind, so
+    chunks switch to the fast level): every message, in order, in both readers."""
+    path = tmp_path / f"pool-{workers}.mcap"
+    rng = random.Random(workers)
+    with open(path, "wb") as f:
+        writer = ChunkedWriter(
+            f, chunk_size=4_000, compression="zstd", background=True, compress_workers=workers
+        )
+        writer.start()
+        cid = writer.register_channel("netrobot/t/k/0", "json", 0)
+        t = 1_700_000_000 * 10**9
+        for i in range(20_000):
+            t += rng.randint(1, 1000)
+            writer.add_message(cid, t, b'{"i": %d, "pad": "%s"}' % (i, b"y" * (i % 50)), t, i)
+        writer.finish()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        assert len(reader.get_summary().chunk_indexes) > 300
+        assert [m.sequence for _, _, m in reader.iter_messages(log_time_order=False)] == list(
+            range(20_000)
+        )
+    [js] = check_with_mcap_core(path)
+    assert js["ok"] and js["messageCount"] == 20_000, js

@@ -67,3 +67,31 @@ def test_start_end_topics_loop_and_merge(zenoh_peers, tmp_path):
     player = Player(peers[0], [b], PlayOptions(rate=0, loop=True))
     stats = player.run(should_stop=lambda: player.stats.published >= 9)
     assert stats.loops >= 2 and stats.published == 9
+
+
+def _payloads(peers, path, options):
+    player_peer, sub_peer = peers
+    got = []
+    sub = sub_peer.declare_subscriber("netrobot/**", lambda s: got.append(s.payload.to_bytes()))
+    time.sleep(0.1)
+    stats = Player(player_peer, [path], options).run()
+    time.sleep(0.1)
+    sub.undeclare()
+    return got, stats
+
+
+def test_invalid_samples_are_skipped_unless_asked_for(zenoh_peers, tmp_path):
+    """Each channel is routed once: valid ones published, invalid ones skipped or sent raw."""
+    path = tmp_path / "mixed.mcap"
+    wire = codec.encode(EXAMPLES["netrobot.RobotState"])
+    sent = [wire.payload if i % 2 else b"{broken" for i in range(6)]
+    with RecordingWriter(path, site="test") as writer:
+        for i, payload in enumerate(sent):
+            t = T0 + i * 10**6
+            entry = to_entry("netrobot/test/robot/state/r", payload, wire.encoding, None, t)
+            writer.write(entry, t)
+    peers = zenoh_peers(2)
+    got, stats = _payloads(peers, path, PlayOptions(rate=0))
+    assert got == [wire.payload] * 3 and stats.skipped_invalid == 3
+    got, stats = _payloads(peers, path, PlayOptions(rate=0, include_invalid=True))
+    assert got == sent and stats.published == 6 and stats.skipped_invalid == 0

@@ -72,15 +72,39 @@ class RawSample(NamedTuple):
         return codec.Wire(self.payload, self.encoding, self.attachment)
 
 
-def to_raw(sample: zenoh.Sample) -> RawSample:
-    """Copy a Zenoh sample out of the callback (its buffers are only valid inside it)."""
+_new_tuple = tuple.__new__  # builds a named tuple without its Python-level __new__ (2x faster)
+
+
+_encodings: dict[str, tuple[zenoh.Encoding, str]] = {}
+"""key -> (last encoding seen on it, as a string): comparing two encodings costs half of
+formatting one, and a key keeps its encoding."""
+_MAX_ENCODINGS = 1 << 16
+
+
+def _encoding_str(key: str, encoding: zenoh.Encoding) -> str:
+    known = _encodings.get(key)
+    if known is not None and known[0] == encoding:
+        return known[1]
+    if len(_encodings) >= _MAX_ENCODINGS:
+        _encodings.clear()
+    text = str(encoding)
+    _encodings[key] = (encoding, text)
+    return text
+
+
+def to_raw(sample: zenoh.Sample, receive_ns: int | None = None) -> RawSample:
+    """Copy a Zenoh sample into Python objects, stamped ``receive_ns`` (default: now)."""
+    key = str(sample.key_expr)
     attachment = sample.attachment
-    return RawSample(
-        str(sample.key_expr),
-        sample.payload.to_bytes(),
-        str(sample.encoding),
-        attachment.to_bytes() if attachment is not None else None,
-        time.time_ns(),
+    return _new_tuple(
+        RawSample,
+        (
+            key,
+            sample.payload.to_bytes(),
+            _encoding_str(key, sample.encoding),
+            attachment.to_bytes() if attachment is not None else None,
+            time.time_ns() if receive_ns is None else receive_ns,
+        ),
     )
 
 

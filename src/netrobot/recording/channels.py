@@ -55,9 +55,17 @@ class _Header(msgspec.Struct):
 
 _header_decoder = msgspec.json.Decoder(_Header)
 _MAX_ROUTES = 65536
-_json_routes: dict[tuple[str, str], tuple[ChannelSpec, str]] = {}
-"""(key, encoding) -> (channel, schema) of JSON samples that decoded once: skips re-parsing
-the encoding string and key for every sample."""
+
+
+class _Route(NamedTuple):
+    encoding: str
+    channel: ChannelSpec
+    schema_name: str
+
+
+_json_routes: dict[str, _Route] = {}
+"""key -> route of the JSON samples on it that decoded once: skips re-parsing the encoding
+string and key for every sample."""
 
 
 class Entry(NamedTuple):
@@ -67,6 +75,9 @@ class Entry(NamedTuple):
     publish_ns: int
     sequence: int
     data: bytes
+
+
+_new_tuple = tuple.__new__  # the hot path builds Entry without its Python-level __new__
 
 
 @functools.lru_cache(maxsize=65536)
@@ -119,18 +130,18 @@ def to_entry(
     validate: bool = True,
 ) -> Entry:
     """Map one received sample to the MCAP message that records it; never raises."""
-    route = _json_routes.get((key, encoding))
-    if route is not None:  # the hot path: a JSON key already seen with this encoding
-        channel, schema_name = route
+    route = _json_routes.get(key)
+    if route is not None and route.encoding == encoding:
+        # the hot path: a JSON key already seen with this encoding
         try:
             if validate:
-                sample = codec.decode_json(payload, schema_name, key=key)
+                sample = codec.decode_json(payload, route.schema_name, key=key)
             else:
                 sample = _header_decoder.decode(payload)
-            return Entry(channel, sample.stamp_ns, sample.seq & 0xFFFFFFFF, payload)
         except (SampleError, msgspec.DecodeError) as exc:
             reason = exc.reason if isinstance(exc, SampleError) else "schema"
             return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
+        return _new_tuple(Entry, (route.channel, sample.stamp_ns, sample.seq & 0xFFFFFFFF, payload))
     mime, schema_name = codec.split_encoding(encoding)
     if schema_name is None:
         schema_name = keys.schema_for_key(key)
@@ -149,8 +160,8 @@ def to_entry(
             header = _header_decoder.decode(payload)
             stamp_ns, seq = header.stamp_ns, header.seq
         channel = _json_channel(key, schema_name, encoding)
-        if len(_json_routes) < _MAX_ROUTES:
-            _json_routes[(key, encoding)] = (channel, schema_name)
+        if len(_json_routes) < _MAX_ROUTES or key in _json_routes:
+            _json_routes[key] = _Route(encoding, channel, schema_name)
         return Entry(channel, stamp_ns, seq & 0xFFFFFFFF, payload)
     except (SampleError, msgspec.DecodeError) as exc:
         reason = exc.reason if isinstance(exc, SampleError) else "schema"
@@ -176,23 +187,36 @@ def _depth_entry(key: str, payload: bytes, encoding: str, attachment: bytes | No
     )
 
 
+def is_verbatim(metadata: dict[str, str], message_encoding: str) -> bool:
+    """Whether a channel's messages are the bus payloads byte for byte, with no attachment
+    (valid JSON samples, raw invalid ones): then :func:`to_wire` only attaches the encoding."""
+    if metadata.get(META_FRAMING) == ATTACHMENT_PREFIXED:
+        return False
+    return message_encoding != cdr.MESSAGE_ENCODING or META_INVALID in metadata
+
+
+def wire_encoding(metadata: dict[str, str]) -> str:
+    """The Zenoh encoding a channel's samples had on the bus."""
+    return metadata.get(META_ENCODING, "application/octet-stream")
+
+
 def to_wire(
     metadata: dict[str, str], message_encoding: str, publish_ns: int, sequence: int, data: bytes
 ) -> codec.Wire:
     """Invert :func:`to_entry`: the bytes, encoding and attachment to publish on replay."""
-    encoding = metadata.get(META_ENCODING, "application/octet-stream")
+    encoding = wire_encoding(metadata)
+    if is_verbatim(metadata, message_encoding):
+        return codec.Wire(bytes(data), encoding, None)
     if metadata.get(META_FRAMING) == ATTACHMENT_PREFIXED:
         (n,) = struct.unpack_from("<I", data)
         return codec.Wire(bytes(data[4 + n :]), encoding, bytes(data[4 : 4 + n]))
-    if message_encoding == cdr.MESSAGE_ENCODING and META_INVALID not in metadata:
-        image = cdr.decode_image(data)
-        header = DepthFrame(
-            stamp_ns=image.stamp_ns,
-            frame_id=image.frame_id,
-            source=metadata.get(META_SOURCE, ""),
-            seq=sequence,
-            width=image.width,
-            height=image.height,
-        )
-        return codec.Wire(bytes(image.data), encoding, msgspec.json.encode(header))
-    return codec.Wire(bytes(data), encoding, None)
+    image = cdr.decode_image(data)  # a depth frame stored as sensor_msgs/Image
+    header = DepthFrame(
+        stamp_ns=image.stamp_ns,
+        frame_id=image.frame_id,
+        source=metadata.get(META_SOURCE, ""),
+        seq=sequence,
+        width=image.width,
+        height=image.height,
+    )
+    return codec.Wire(bytes(image.data), encoding, msgspec.json.encode(header))

@@ -14,6 +14,7 @@ The output is checked against the ``mcap`` Python reader and the TypeScript read
 
 from __future__ import annotations
 
+import os
 import struct
 import threading
 import zlib
@@ -24,6 +25,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import BinaryIO, Literal
 
 import lz4.frame
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -44,8 +46,16 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 Compression = Literal["zstd", "lz4", ""]
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, seq, log, publish
+_PACK_MESSAGE_HEADER = _MESSAGE_HEADER.pack
+_MESSAGE_OPCODE = int(Opcode.MESSAGE)
 _MESSAGE_FIXED = 22  # channel id + sequence + log time + publish time
+_MESSAGE_OVERHEAD = _MESSAGE_HEADER.size  # 31: opcode + record length + the fixed fields
 _INDEX_HEADER = struct.Struct("<BQHI")  # opcode, record length, channel id, array byte length
+
+
+def default_compress_workers() -> int:
+    """One compression thread per core, at least one: chunks compress in parallel."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
 
 
 class ChunkedWriter:
@@ -58,13 +68,21 @@ class ChunkedWriter:
         chunk_size: int = 4 << 20,
         compression: Compression = "zstd",
         zstd_level: int = 3,
+        fast_zstd_level: int = 1,
         background: bool = False,
-        max_pending_chunks: int = 4,
+        compress_workers: int | None = None,
+        max_pending_chunks: int | None = None,
     ) -> None:
+        """``compress_workers`` (default: one per core) and ``max_pending_chunks`` (default:
+        two per worker, plus one) apply with ``background``; a caller that closes a chunk
+        while that many are pending waits (a slow disk slows the caller, not memory)."""
         self._stream = stream
         self._chunk_size = chunk_size
         self._compression = compression
-        self._zstd = zstandard.ZstdCompressor(level=zstd_level) if compression == "zstd" else None
+        self._zstd_levels = (zstd_level, fast_zstd_level)
+        self._compressors = threading.local()  # a zstd context is not thread-safe
+        self._waiting = 0  # chunks handed to the pool that have not started compressing
+        self._waiting_lock = threading.Lock()
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk_indexes: list[ChunkIndex] = []
@@ -73,9 +91,12 @@ class ChunkedWriter:
         self._message_count = 0
         self._start = 0
         self._end = 0
-        self._worker = ThreadPoolExecutor(1, "mcap-chunks") if background else None
+        workers = compress_workers or default_compress_workers()
+        self._workers = workers
+        self._worker = ThreadPoolExecutor(1, "mcap-writes") if background else None
+        self._pool = ThreadPoolExecutor(workers, "mcap-compress") if background else None
         self._pending: list[Future] = []
-        self._slots = threading.Semaphore(max_pending_chunks)
+        self._slots = threading.Semaphore(max_pending_chunks or 2 * workers + 1)
         self._new_chunk()
 
     # -- file order: every stream write goes through _emit ---------------------------------
@@ -114,9 +135,6 @@ class ChunkedWriter:
     def _new_chunk(self) -> None:
         self._parts: list[bytes] = []
         self._chunk_bytes = 0
-        self._chunk_messages = 0
-        self._chunk_start = 0
-        self._chunk_end = 0
         self._indexes: dict[int, array] = {}
 
     def _chunk_record(self, record: Schema | Channel) -> None:
@@ -134,60 +152,88 @@ class ChunkedWriter:
         A value that does not fit its field raises ``struct.error`` before anything changes,
         so the chunk and its index stay consistent and the caller may go on writing.
         """
-        header = _MESSAGE_HEADER.pack(
-            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time
+        size = len(data)
+        header = _PACK_MESSAGE_HEADER(
+            _MESSAGE_OPCODE, _MESSAGE_FIXED + size, channel_id, sequence, log_time, publish_time
         )
         index = self._indexes.get(channel_id)
         if index is None:
             index = self._indexes[channel_id] = array("Q")
+        offset = self._chunk_bytes
         index.append(log_time)
-        index.append(self._chunk_bytes)
-        self._parts.append(header)
-        self._parts.append(data)
-        self._chunk_bytes += 31 + len(data)
-        if self._chunk_messages == 0:
-            self._chunk_start = self._chunk_end = log_time
-        elif log_time < self._chunk_start:
-            self._chunk_start = log_time
-        elif log_time > self._chunk_end:
-            self._chunk_end = log_time
-        self._chunk_messages += 1
-        self._channel_counts[channel_id] += 1
-        if self._chunk_bytes >= self._chunk_size:
+        index.append(offset)
+        parts = self._parts
+        parts.append(header)
+        parts.append(data)
+        offset += _MESSAGE_OVERHEAD + size
+        self._chunk_bytes = offset
+        if offset >= self._chunk_size:
             self._finish_chunk()
 
-    def _compress(self, data: bytes) -> bytes:
-        if self._zstd is not None:
-            return self._zstd.compress(data)
+    def _compress(self, data: bytes, fast: bool = False) -> bytes:
+        if self._compression == "zstd":
+            compressors = getattr(self._compressors, "zstd", None)
+            if compressors is None:
+                compressors = self._compressors.zstd = [
+                    zstandard.ZstdCompressor(level=level) for level in self._zstd_levels
+                ]
+            return compressors[fast].compress(data)
         if self._compression == "lz4":
             return lz4.frame.compress(data)
         return data
 
+    def _pack_chunk(self, parts: list[bytes], queued: bool = False) -> tuple[bytes, int, int]:
+        """(compressed bytes, uncompressed size, uncompressed crc) of one chunk's records."""
+        fast = False
+        if queued:
+            with self._waiting_lock:
+                self._waiting -= 1
+                fast = self._waiting >= self._workers  # behind: keep up, not compress hard
+        raw = b"".join(parts)
+        return self._compress(raw, fast), len(raw), zlib.crc32(raw)
+
     def _finish_chunk(self) -> None:
-        if self._chunk_messages == 0:
+        if not self._parts or not self._indexes:
             return
         parts, indexes = self._parts, self._indexes
-        start, end = self._chunk_start, self._chunk_end
+        start = end = -1
+        messages = 0
+        for channel_id, entries in indexes.items():
+            times = np.frombuffer(entries, dtype=np.uint64)[::2]
+            low, high = int(times.min()), int(times.max())
+            start = low if start < 0 else min(start, low)
+            end = max(end, high)
+            self._channel_counts[channel_id] += len(times)
+            messages += len(times)
         if self._message_count == 0:
             self._start, self._end = start, end
         else:
             self._start, self._end = min(self._start, start), max(self._end, end)
-        self._message_count += self._chunk_messages
+        self._message_count += messages
         self._new_chunk()
-        self._emit(lambda: self._write_chunk(parts, indexes, start, end))
+        if self._pool is None:
+            packed: Future | tuple[bytes, int, int] = self._pack_chunk(parts)
+        else:
+            with self._waiting_lock:
+                self._waiting += 1
+            packed = self._pool.submit(self._pack_chunk, parts, True)
+        self._emit(lambda: self._write_chunk(packed, indexes, start, end))
 
     def _write_chunk(
-        self, parts: list[bytes], indexes: dict[int, array], start: int, end: int
+        self,
+        packed: Future | tuple[bytes, int, int],
+        indexes: dict[int, array],
+        start: int,
+        end: int,
     ) -> None:
-        """Compress one chunk and write it with its message indexes (runs in file order)."""
-        raw = b"".join(parts)
-        compressed = self._compress(raw)
+        """Write one compressed chunk and its message indexes (runs in file order)."""
+        compressed, raw_size, crc = packed.result() if isinstance(packed, Future) else packed
         builder = RecordBuilder()
         Chunk(
             message_start_time=start,
             message_end_time=end,
-            uncompressed_size=len(raw),
-            uncompressed_crc=zlib.crc32(raw),
+            uncompressed_size=raw_size,
+            uncompressed_crc=crc,
             compression=self._compression,
             data=compressed,
         ).write(builder)
@@ -212,7 +258,7 @@ class ChunkedWriter:
                 message_index_length=position - index_offset,
                 compression=self._compression,
                 compressed_size=len(compressed),
-                uncompressed_size=len(raw),
+                uncompressed_size=raw_size,
             )
         )
 
@@ -269,8 +315,9 @@ class ChunkedWriter:
         self._finish_chunk()
         self._write_record(DataEnd(data_section_crc=0))
         self._drain()
-        if self._worker is not None:
+        if self._worker is not None and self._pool is not None:
             self._worker.shutdown()
+            self._pool.shutdown()
         summary_start = self._stream.tell()
         summary = RecordBuilder()
         offsets: list[SummaryOffset] = []

@@ -1,4 +1,9 @@
-"""Replay recordings onto the bus with their original keys, encodings and timing."""
+"""Replay recordings onto the bus with their original keys, encodings and timing.
+
+Per channel the player decides once how its messages go back on the bus (which publisher,
+whether the stored bytes are the payload as it was), so a message costs a dictionary look-up
+and a put; only depth frames and attachment-framed samples are rebuilt one by one.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,14 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import zenoh
+from mcap.reader import make_reader
 
-from netrobot.recording.reader import RecordedMessage, read_messages
+from netrobot.recording.channels import META_INVALID, is_verbatim, wire_encoding
+from netrobot.recording.chunk_reader import ChannelInfo
+from netrobot.recording.reader import RecordedMessage, read_messages, topic_filter
 
 
 class Pacer:
@@ -58,6 +67,14 @@ class PlayOptions:
     include_invalid: bool = False
 
 
+class _Route(NamedTuple):
+    """How one channel's messages are published: None publisher = skipped (invalid)."""
+
+    channel: ChannelInfo  # held so its id() stays this channel's
+    publisher: zenoh.Publisher | None
+    verbatim: bool
+
+
 class Player:
     """Publishes the messages of one or more files, merged by time, on a Zenoh session."""
 
@@ -85,11 +102,33 @@ class Player:
             self._publishers[(topic, encoding)] = pub
         return pub
 
+    def _declare_publishers(self) -> None:
+        """Every publisher the files will need, before the clock starts: declaring one on a
+        topic's first message would make that message late by the declaration."""
+        keep = topic_filter(self.options.topics)
+        for path in self.paths:
+            try:
+                with open(path, "rb") as stream:
+                    summary = make_reader(stream).get_summary()
+            except Exception:  # mcap raises several types; reading the file later says why
+                continue
+            for channel in summary.channels.values() if summary is not None else ():
+                invalid = channel.metadata.get(META_INVALID) is not None
+                if keep(channel.topic) and (self.options.include_invalid or not invalid):
+                    self._publisher(channel.topic, wire_encoding(channel.metadata))
+
     def messages(self) -> Iterable[RecordedMessage]:
         o = self.options
         return read_messages(
             self.paths, topics=o.topics, start_ns=o.start_ns, end_ns=o.end_ns, include_invalid=True
         )
+
+    def _route(self, channel: ChannelInfo) -> _Route:
+        skip = channel.metadata.get(META_INVALID) is not None and not self.options.include_invalid
+        if skip:
+            return _Route(channel, None, False)
+        publisher = self._publisher(channel.topic, wire_encoding(channel.metadata))
+        return _Route(channel, publisher, is_verbatim(channel.metadata, channel.message_encoding))
 
     def run(
         self,
@@ -98,30 +137,43 @@ class Player:
         on_message: Callable[[RecordedMessage], None] | None = None,
     ) -> PlayStats:
         """Play until the files end (or forever with ``loop``) or ``should_stop()`` is true."""
+        self._declare_publishers()
         pacer = Pacer(self.options.rate)
-        started = time.monotonic()
+        paced = self.options.rate > 0
+        monotonic, sleep = time.monotonic, time.sleep
+        stats = self.stats
+        started = monotonic()
         while True:
             pacer.restart()
+            routes: dict[int, _Route] = {}  # by id(channel): each pass reads channels anew
             for msg in self.messages():
                 if should_stop():
                     return self._finish(started)
-                if msg.invalid_reason is not None and not self.options.include_invalid:
-                    self.stats.skipped_invalid += 1
+                route = routes.get(id(msg.channel))
+                if route is None or route.channel is not msg.channel:
+                    route = routes[id(msg.channel)] = self._route(msg.channel)
+                publisher = route.publisher
+                if publisher is None:
+                    stats.skipped_invalid += 1
                     continue
-                wire = msg.wire()  # all the work before the deadline, only the put after it
-                publisher = self._publisher(msg.topic, wire.encoding)
-                wait = pacer.delay(msg.log_ns, time.monotonic())
-                if wait > 0:
-                    time.sleep(wait)
-                if wire.attachment is None:
-                    publisher.put(wire.payload)
+                if route.verbatim:
+                    payload, attachment = msg.data, None
+                else:  # all the work before the deadline, only the put after it
+                    wire = msg.wire()
+                    payload, attachment = wire.payload, wire.attachment
+                if paced:
+                    wait = pacer.delay(msg.log_ns, monotonic())
+                    if wait > 0:
+                        sleep(wait)
+                if attachment is None:
+                    publisher.put(payload)
                 else:
-                    publisher.put(wire.payload, attachment=wire.attachment)
-                self.stats.published += 1
+                    publisher.put(payload, attachment=attachment)
+                stats.published += 1
                 if on_message is not None:
                     on_message(msg)
-            self.stats.loops += 1
-            if not self.options.loop or self.stats.published == 0:
+            stats.loops += 1
+            if not self.options.loop or stats.published == 0:
                 return self._finish(started)
 
     def _finish(self, started: float) -> PlayStats:

@@ -78,10 +78,13 @@ def _iter_file(
 ) -> Iterator[RecordedMessage]:
     try:
         with open(path, "rb") as stream:
-            for raw in iter_messages(
-                stream, start_ns=start_ns, end_ns=end_ns, keep_topic=keep_topic
-            ):
-                yield RecordedMessage(*raw)
+            yield from iter_messages(
+                stream,
+                start_ns=start_ns,
+                end_ns=end_ns,
+                keep_topic=keep_topic,
+                message_type=RecordedMessage,
+            )
     except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
         raise recording_problem(path, exc) from exc
 

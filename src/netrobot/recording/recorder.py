@@ -1,9 +1,12 @@
 """The recorder service: every sample on the bus into MCAP, without ever blocking the bus.
 
-Zenoh callbacks only copy the sample into a bounded in-memory queue (bounded by count and
-bytes); one writer thread validates, maps and writes. When the queue is full the sample is
-dropped, counted, reported in health and written into the file as a ``netrobot.drops``
-metadata record: never silent.
+Zenoh hands samples to a channel of its own (no Python, so its receive threads never wait
+for the GIL); one intake thread per subscription takes them, in bursts, stamps their receive
+time and queues them in memory (bounded by count and payload bytes), nothing more, so it keeps
+up with far more than the recorder can write; one writer thread copies them out of Zenoh's
+buffers, validates, maps and writes.
+When the queue is full the sample is dropped, counted, reported in health and written into
+the file as a ``netrobot.drops`` metadata record: never silent.
 
 No sample stops the recorder: one the writer cannot write (a value that fits no field of
 the file) is recorded raw on a ``netrobot.invalid`` channel (``unwritable``), and one
@@ -49,6 +52,12 @@ log = logging.getLogger(__name__)
 DROPS_META = "netrobot.drops"
 TOTALS_META = "netrobot.recorder"
 GAP_META = "netrobot.gap"
+ZENOH_BUFFER = 4096
+"""Samples Zenoh keeps for an intake thread between two of its turns on the GIL (the writer
+yields it every few ms): 40 ms at 100k samples/s. Only a recorder stalled longer than that
+makes the bus wait, as any subscriber that takes the GIL per sample does at every turn."""
+_BURST = 1024  # samples an intake thread takes before it queues them
+_Taken = tuple[zenoh.Sample, int, int]  # a sample, its receive time (ns), its payload bytes
 
 
 @dataclass(frozen=True)
@@ -147,9 +156,11 @@ class Recorder(Service):
         self.failure: BaseException | None = None
         """What stopped the writer thread (the disk is full, the directory went away, ...)."""
         self._on_failure = on_failure
-        self._queue: collections.deque[RawSample] = collections.deque()
-        self._queued_bytes = 0
+        self._queue: collections.deque[_Taken] = collections.deque()
+        self._bytes_in = 0  # payload bytes queued so far (intake side, under _lock)
+        self._bytes_out = 0  # payload bytes taken so far (writer thread only)
         self._lock = threading.Lock()
+        """Intake threads hold it while they queue; the writer only to report drops."""
         self._wake = threading.Event()
         self._idle = False
         self._dropped_unreported = 0
@@ -158,11 +169,12 @@ class Recorder(Service):
         self.counters.track("received", lambda: self._received)
         self.counters.track("dropped", lambda: self._dropped)
         self._unsubscribed = threading.Event()
-        self._closed = False
+        self._closed = False  # the writer is gone: nothing more is queued
         self._late = 0
         self.counters.track("late_after_stop", lambda: self._late)
         self._drop_window_start = 0
         self._subscribers: list[zenoh.Subscriber] = []
+        self._intakes: list[threading.Thread] = []
         self._thread: threading.Thread | None = None
         self._logged: set[tuple[str, str]] = set()
         self._admitted_ns = 0  # the latest stamp the clock admitted (writer thread)
@@ -183,24 +195,47 @@ class Recorder(Service):
         )
 
     # -- bus side: copy and enqueue, nothing else ----------------------------------------------
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        raw = to_raw(sample)
-        size = len(raw.payload)
+    def _intake(self, handler: zenoh.handlers.Handler) -> None:
+        """Take samples out of Zenoh's channel into the queue until it is closed and empty.
+
+        Each turn on the GIL takes every sample waiting (up to a burst) and queues them under
+        one hold of the lock, never held across a Zenoh call: the writer thread is
+        interrupted once per burst instead of once per sample, and never waits for a lock.
+        """
+        recv, try_recv, now = handler.recv, handler.try_recv, time.time_ns
+        while True:
+            try:
+                sample = recv()
+                burst = [(sample, now(), len(sample.payload))]
+            except zenoh.ZError:  # undeclared and drained: the recorder is stopping
+                return
+            try:
+                while len(burst) < _BURST and (sample := try_recv()) is not None:
+                    burst.append((sample, now(), len(sample.payload)))
+            except zenoh.ZError:  # closed while this burst was taken
+                self._enqueue(burst)
+                return
+            self._enqueue(burst)
+
+    def _enqueue(self, burst: list[_Taken]) -> None:
+        """Queue a burst, or drop (and count) what does not fit."""
+        queue, config = self._queue, self.config
+        max_count, max_bytes = config.max_queue, config.max_queue_bytes
         with self._lock:
-            if self._closed:  # a callback still in flight after unsubscribing
-                self._late += 1
+            if self._closed:  # taken after the writer stopped: counted, never queued
+                self._late += len(burst)
                 return
-            if len(self._queue) >= self.config.max_queue or (
-                self._queued_bytes + size > self.config.max_queue_bytes
-            ):
-                if not self._dropped_unreported:
-                    self._drop_window_start = raw.receive_ns
-                self._dropped_unreported += 1
-                self._dropped += 1
-                return
-            self._queue.append(raw)
-            self._queued_bytes += size
-            self._received += 1
+            for taken in burst:
+                size = taken[2]
+                if len(queue) >= max_count or self._bytes_in - self._bytes_out + size > max_bytes:
+                    if not self._dropped_unreported:
+                        self._drop_window_start = taken[1]
+                    self._dropped_unreported += 1
+                    self._dropped += 1
+                else:
+                    queue.append(taken)
+                    self._bytes_in += size
+                    self._received += 1
         if self._idle:
             self._idle = False
             self._wake.set()
@@ -210,8 +245,15 @@ class Recorder(Service):
             target=self._write_loop, name=f"{self.instance}-writer", daemon=True
         )
         self._thread.start()
-        for expr in self.config.key_exprs:
-            self._subscribers.append(self.session.declare_subscriber(expr, self._on_sample))
+        for i, expr in enumerate(self.config.key_exprs):
+            sub = self.session.declare_subscriber(expr, zenoh.handlers.FifoChannel(ZENOH_BUFFER))
+            intake = threading.Thread(
+                target=self._intake, args=(sub.handler,), name=f"{self.instance}-intake-{i}",
+                daemon=True,
+            )
+            intake.start()
+            self._subscribers.append(sub)
+            self._intakes.append(intake)
         self._watch_link()
 
     def _watch_link(self) -> None:
@@ -227,13 +269,13 @@ class Recorder(Service):
 
     def teardown(self) -> None:
         for sub in self._subscribers:
-            sub.undeclare()
+            sub.undeclare()  # closes the channel; its intake thread queues what is left in it
         self._subscribers.clear()
         if self._link is not None:
             self._link.close()
-        with self._lock:  # after this no callback enqueues; the writer drains what is queued
-            self._closed = True
-        self._unsubscribed.set()
+        for intake in self._intakes:
+            intake.join()
+        self._unsubscribed.set()  # nothing enqueues any more; the writer drains what is queued
         self._wake.set()
         if self._thread is not None:
             self._thread.join()
@@ -282,7 +324,7 @@ class Recorder(Service):
             with self._lock:  # nothing more is queued for a writer that is gone
                 self._closed = True
                 self._queue.clear()
-                self._queued_bytes = 0
+                self._bytes_out = self._bytes_in
             log.error("recorder %s stopped: %s", self.instance, self.failure_reason)
             self.publish_health()  # at once, not at the next period: it records nothing now
             if self._on_failure is not None:
@@ -292,9 +334,8 @@ class Recorder(Service):
         next_flush = time.monotonic() + self.config.flush_interval_s
         while True:
             batch = self._take_batch()
-            for raw in batch:
-                self._write(raw)
             if batch:
+                self._write_batch(batch)
                 self.counters.incr("recorded", len(batch))
             if self._link_events:
                 self._report_links()
@@ -313,18 +354,16 @@ class Recorder(Service):
                 self._wake.clear()
                 self._idle = False
 
-    def _take_batch(self, limit: int = 4096) -> list[RawSample]:
-        batch: list[RawSample] = []
+    def _take_batch(self, limit: int = 4096) -> list[_Taken]:
         queue = self._queue
-        size = 0
-        while queue and len(batch) < limit:
-            raw = queue.popleft()
-            size += len(raw.payload)
-            batch.append(raw)
-        if size:
-            with self._lock:
-                self._queued_bytes -= size
+        batch = [queue.popleft() for _ in range(min(limit, len(queue)))]
+        self._bytes_out += sum(taken[2] for taken in batch)
         return batch
+
+    def _write_batch(self, batch: list[_Taken]) -> None:
+        write = self._write
+        for sample, receive_ns, _ in batch:
+            write(to_raw(sample, receive_ns))
 
     def _write(self, raw: RawSample) -> None:
         try:

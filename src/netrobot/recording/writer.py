@@ -23,6 +23,7 @@ from netrobot.recording.chunked_writer import ChunkedWriter, Compression
 
 PROFILE = "netrobot"
 META_NAME = "netrobot"
+_MAX_REMEMBERED_SPECS = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,9 @@ class RecordingWriter:
         self._writer: ChunkedWriter | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple, int] = {}
+        self._by_spec: dict[int, tuple[ChannelSpec, int]] = {}
+        """id(spec) -> (spec, channel id): the hot path skips hashing ``spec.ident``; holding
+        the spec keeps its id from being reused by another object."""
         self._opened_at = 0.0
         self.messages_written = 0
 
@@ -116,11 +120,13 @@ class RecordingWriter:
         self._writer, self._opened_at = writer, time.monotonic()
         self._schemas.clear()
         self._channels.clear()
+        self._by_spec.clear()
         return writer
 
     def _channel_id(self, writer: ChunkedWriter, spec: ChannelSpec) -> int:
         cid = self._channels.get(spec.ident)
         if cid is not None:
+            self._remember(spec, cid)
             return cid
         schema_id = 0
         if spec.schema_name:
@@ -134,18 +140,25 @@ class RecordingWriter:
             spec.topic, spec.message_encoding, schema_id, dict(spec.metadata)
         )
         self._channels[spec.ident] = cid
+        self._remember(spec, cid)
         return cid
+
+    def _remember(self, spec: ChannelSpec, cid: int) -> None:
+        if spec.invalid is None:  # valid specs come from bounded caches; invalid ones do not
+            if len(self._by_spec) >= _MAX_REMEMBERED_SPECS:
+                self._by_spec.clear()
+            self._by_spec[id(spec)] = (spec, cid)
 
     def write(self, entry: Entry, log_ns: int) -> None:
         """Add one message; ``log_ns`` is the receive time, ns since the Unix epoch."""
         writer = self._writer or self._open()
-        writer.add_message(
-            self._channel_id(writer, entry.channel),
-            log_ns,
-            entry.data,
-            entry.publish_ns,
-            entry.sequence,
-        )
+        channel, publish_ns, sequence, data = entry
+        known = self._by_spec.get(id(channel))
+        if known is not None and known[0] is channel:
+            cid = known[1]
+        else:
+            cid = self._channel_id(writer, channel)
+        writer.add_message(cid, log_ns, data, publish_ns, sequence)
         self.messages_written += 1
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
