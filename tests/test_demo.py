@@ -92,12 +92,20 @@ def _check_the_running_demos_bus(net: PrivateNetwork) -> None:
     listening = net.listening()
     assert "127.0.0.1:7447" in listening, listening
     assert all(a.startswith(("127.0.0.1:", "[::1]:")) for a in listening), listening
-    run = lambda *argv: subprocess.run(net.argv(list(argv)), capture_output=True,  # noqa: E731
-                                       text=True, timeout=90)
-    topics = run(sys.executable, "-m", "netrobot", "topics", "--duration", "3")
-    assert topics.returncode == 0 and "netrobot/camera-shop/" in topics.stdout, topics.stderr
-    status = run(sys.executable, "-m", "netrobot", "status", "--json")
-    services = {row["service"] for row in json.loads(status.stdout)["services"]}
-    assert {"recorder", "behaviour", "robot"} <= services, status.stdout
-    client = run(sys.executable, "-c", FOREIGN_CLIENT)
-    assert client.stdout.startswith("netrobot/camera-shop/"), client.stdout + client.stderr
+    # at once, so that on a loaded machine all three still meet the running demo
+    commands = {
+        "topics": [sys.executable, "-m", "netrobot", "topics", "--duration", "3"],
+        "status": [sys.executable, "-m", "netrobot", "status", "--json"],
+        "client": [sys.executable, "-c", FOREIGN_CLIENT],
+    }
+    procs = {name: subprocess.Popen(net.argv(argv), stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+             for name, argv in commands.items()}
+    outputs = {name: proc.communicate(timeout=90) for name, proc in procs.items()}
+    (out, err), code = outputs["topics"], procs["topics"].returncode
+    assert code == 0 and "netrobot/camera-shop/" in out, err
+    out, _ = outputs["status"]
+    services = {row["service"] for row in json.loads(out)["services"]}
+    assert {"recorder", "behaviour", "robot"} <= services, out
+    out, err = outputs["client"]
+    assert out.startswith("netrobot/camera-shop/"), out + err

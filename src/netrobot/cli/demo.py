@@ -116,6 +116,12 @@ def trained_model(recording: Path, site: Site, echo) -> Path:
     return directory
 
 
+DEFAULT_STOP_TIMEOUT_S = 20.0
+STOP_TIMEOUT_S = {"recorder": 120.0}
+"""Seconds a process gets after SIGINT before SIGKILL. Generous: on a loaded machine a
+recorder may need many seconds to compress and write what it still holds."""
+
+
 class Processes:
     """Child processes, stopped (SIGINT, then SIGKILL) in reverse order."""
 
@@ -137,14 +143,18 @@ class Processes:
                 raise click.ClickException(f"{name} exited with {proc.returncode}:\n{tail}")
 
     def stop(self) -> None:
+        """Interrupt every process, then wait for each: the recorder longest, because the
+        recording is only readable once it has written its last chunks and its footer."""
         for _, proc in reversed(self.procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10
-        for _, proc in reversed(self.procs):
+        for name, proc in reversed(self.procs):
+            timeout_s = STOP_TIMEOUT_S.get(name, DEFAULT_STOP_TIMEOUT_S)
             try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+                proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
+                click.echo(f"{name} did not stop within {timeout_s:.0f} s of SIGINT: killed",
+                           err=True)
                 proc.kill()
                 proc.wait()
 
