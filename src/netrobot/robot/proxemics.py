@@ -14,7 +14,7 @@ personal distance, the shopkeeper's waiting spot) as functions of positions:
   centre, facing the way a person there faces.
 
 :func:`present_spot_at` and :func:`face_to_face_spot_at` are the position-only forms of the
-simulator's ``present_spot`` / ``face_to_face_spot`` (``netrobot.sim.behaviour``), which could
+simulator's ``present_spot`` / ``face_to_face_spot`` (in its behaviour module), which could
 call them with ``sim.grid.is_free`` and the positions of the people on the floor.
 """
 

@@ -4,7 +4,7 @@ A site is YAML (``sites/camera-shop.yaml`` is the shipped example): the room and
 furniture, the product displays with each product's attribute table, the named places people
 stop at (door, counter, viewpoints), the ceiling sensors with their model and pose, and the
 robot's home. Nothing in it is simulated: the simulator's people, dialogue and recogniser
-errors are a *scenario* (:mod:`netrobot.sim.scenario`), which names a site.
+errors are a *scenario* (the simulator's, under ``scenarios/``), which names a site.
 
 Coordinates are metres in the site's world frame: x along the room's width, y along its
 depth, z up from the floor; angles are degrees in the file (radians in code),
