@@ -34,3 +34,14 @@ def wrap_angle(angle: float) -> float:
 def bearing(frm: XY, to: XY) -> float:
     """Direction (radians) from ``frm`` to ``to``."""
     return math.atan2(to[1] - frm[1], to[0] - frm[0])
+
+
+def yaw_quaternion(theta_rad: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation by ``theta_rad`` about +z: headings as ROS and Foxglove
+    write them."""
+    return 0.0, 0.0, math.sin(theta_rad / 2), math.cos(theta_rad / 2)
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """The heading (rotation about +z, in [-pi, pi)) of a quaternion, tilts ignored."""
+    return wrap_angle(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))

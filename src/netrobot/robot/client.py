@@ -102,6 +102,16 @@ class RobotController:
              customer_hint: int | None = None) -> RobotStatus:
         """Advance ``dt`` seconds under the newest ``action``, seeing ``tracks``;
         ``customer_hint`` is the track the action answers, when known."""
+        people = self.decide(dt, action, tracks, customer_hint)
+        self.nav.set_goal(self.target)
+        state = self.nav.step(dt, [Obstacle(p.x, p.y, p.vx, p.vy) for p in people.values()])
+        return self.status(v=state.v, w=state.w, moving=state.moving, arrived=state.arrived)
+
+    def decide(self, dt: float, action: RobotAction | None, tracks: Iterable[PersonTrack],
+               customer_hint: int | None = None) -> dict[int, PersonTrack]:
+        """What :meth:`step` does before it drives: advance ``dt``, take up a new action (say
+        it, choose its customer) and re-target :attr:`target` from where the customer is
+        going; all a body that drives itself (a Nav2 robot) needs. Returns the people seen."""
         self.t += dt
         people = self._people(tracks)
         if action is not None and (self.action is None
@@ -113,15 +123,21 @@ class RobotController:
             self.target = target_pose(self.action, self.geometry, self.pose,
                                       customer=customer, horizon_s=self.horizon_s,
                                       is_free=self.grid.is_free, occupied=others)
-        if self.target is None:
-            self.nav.set_goal(None)
-        else:
-            self.nav.set_goal(self.target)
-        state = self.nav.step(dt, [Obstacle(p.x, p.y, p.vx, p.vy) for p in people.values()])
+        return people
+
+    def place(self, pose: Pose) -> None:
+        """Where the body is by its own localisation, for a body that drives itself: the
+        navigator's integrated pose is replaced, so targets are chosen from the real one."""
+        state = self.nav.state
+        state.x, state.y, state.theta = pose
+
+    def status(self, *, v: float = 0.0, w: float = 0.0, moving: bool = False,
+               arrived: bool = False) -> RobotStatus:
+        """The controller's status at its current pose and time."""
         utt = self.speaker.current(self.t)
         return RobotStatus(
-            pose=state.pose, v=state.v, w=state.w, moving=state.moving,
-            speaking=utt is not None, arrived=state.arrived,
+            pose=self.pose, v=v, w=w, moving=moving,
+            speaking=utt is not None, arrived=arrived,
             action_id=self.action.action_id if self.action else None,
             speech_text=utt.text if utt is not None else None,
             target=self.target, customer_id=self.customer_id)
@@ -254,13 +270,20 @@ class RobotClient(Service):
                 hint = (self._answers.get(action.in_reply_to)
                         if action is not None and action.in_reply_to else None)
             try:
-                status = self.controller.step(dt, action, tracks, hint)
-                self.last_status = status
-                self._publish(status)
+                status = self.advance(dt, action, tracks, hint)
+                if status is not None:
+                    self.last_status = status
+                    self._publish(status)
                 self.counters.incr("steps")
             except Exception:
                 self.counters.incr("errors")
                 log.exception("%s: control step failed", self.instance)
+
+    def advance(self, dt: float, action: RobotAction | None, tracks: list[PersonTrack],
+                hint: int | None) -> RobotStatus | None:
+        """One control step; its status is published (None: nothing to publish yet). The
+        simulated body drives itself; a subclass may drive a real one."""
+        return self.controller.step(dt, action, tracks, hint)
 
     def _publish(self, status: RobotStatus) -> None:
         x, y, theta = status.pose

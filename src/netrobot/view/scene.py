@@ -41,6 +41,7 @@ from foxglove.messages import (
     Vector3,
 )
 
+from netrobot import geometry
 from netrobot.errors import ConfigError
 from netrobot.messages import (
     AsrUtterance,
@@ -99,7 +100,8 @@ def color(rgba: RGBA, alpha: float | None = None) -> Color:
 
 def yaw_quaternion(theta_rad: float) -> Quaternion:
     """Rotation by ``theta_rad`` about +z (counter-clockwise from +x seen from above)."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(theta_rad / 2), w=math.cos(theta_rad / 2))
+    x, y, z, w = geometry.yaw_quaternion(theta_rad)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def pose(x: float, y: float, z: float = 0.0, yaw_rad: float = 0.0) -> Pose:
