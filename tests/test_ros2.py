@@ -1,0 +1,244 @@
+"""ROS 2 robots on the bus with no bridge: rmw_zenoh's wire format, checked against what ROS 2
+itself publishes, and a fake Nav2 (raw Zenoh + rosbags, none of netrobot.ros2) in the loop."""
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+import zenoh.ext
+from helpers import wait_until
+from rosbags.typesys import Stores, get_typestore
+
+from netrobot import keys
+from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.errors import ConfigError, SampleError
+from netrobot.messages import Location, PersonTrack, RobotAction, RobotState
+from netrobot.robot.client import RobotController
+from netrobot.ros2 import wire
+from netrobot.ros2.adapter import Ros2Robot
+from netrobot.shop.site import load_site
+
+SHOP = load_site("camera-shop")
+SITE = "test"
+SONY_SPOT = (1.95, 3.45)
+
+# Type hashes as ROS 2 publishes them. std_msgs/String: ros2/rmw_zenoh docs/design.md (the
+# chatter example keys and tokens). The others as `ros2 topic info -v` reports them on a
+# Jazzy robot (rmw_zenoh keys and rosbag2 metadata carry the same values).
+PUBLISHED_HASHES = {
+    "std_msgs/msg/String":
+        "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    "geometry_msgs/msg/PoseStamped":
+        "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    "geometry_msgs/msg/PoseWithCovarianceStamped":
+        "RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e",
+    "nav_msgs/msg/Odometry":
+        "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
+}
+GOAL_KEY = ("0/goal_pose/geometry_msgs::msg::dds_::PoseStamped_/"
+            + PUBLISHED_HASHES["geometry_msgs/msg/PoseStamped"])
+SPEECH_KEY = "0/speech/std_msgs::msg::dds_::String_/" + PUBLISHED_HASHES["std_msgs/msg/String"]
+ODOM_KEY = "0/odom/nav_msgs::msg::dds_::Odometry_/" + PUBLISHED_HASHES["nav_msgs/msg/Odometry"]
+
+
+@pytest.mark.parametrize("msgtype", sorted(PUBLISHED_HASHES))
+def test_type_hashes_are_the_ones_ros2_publishes(msgtype):
+    assert wire.type_hash(msgtype) == PUBLISHED_HASHES[msgtype]
+
+
+def test_keys_and_tokens_are_rmw_zenohs():
+    # design.md's examples, reproduced character for character
+    assert wire.data_key(0, "/chatter", "std_msgs/msg/String") == \
+        "0/chatter/std_msgs::msg::dds_::String_/" + PUBLISHED_HASHES["std_msgs/msg/String"]
+    assert wire.data_key(0, "/robot1/chatter", "std_msgs/msg/String").startswith(
+        "0/robot1/chatter/std_msgs::msg::dds_::String_/RIHS01_")
+    zid = "aac3178e146ba6f1fc6e6a4085e77f21"
+    assert wire.node_token(2, zid, 0, "listener") == f"@ros2_lv/2/{zid}/0/0/NN/%/%/listener"
+    assert wire.entity_token(2, zid, 0, 10, wire.SUBSCRIPTION, "listener", "/chatter",
+                             "std_msgs/msg/String") == (
+        f"@ros2_lv/2/{zid}/0/10/MS/%/%/listener/%chatter/std_msgs::msg::dds_::String_/"
+        + PUBLISHED_HASHES["std_msgs/msg/String"] + "/::,10:,:,:,,")
+    parsed = wire.parse_data_key(GOAL_KEY)
+    assert parsed == wire.DataKey(0, "/goal_pose", "geometry_msgs/msg/PoseStamped",
+                                  PUBLISHED_HASHES["geometry_msgs/msg/PoseStamped"])
+    assert wire.parse_data_key("netrobot/test/robot/state/robot-1") is None
+    with pytest.raises(ConfigError, match="fully qualified"):
+        wire.data_key(0, "goal pose", "geometry_msgs/msg/PoseStamped")
+
+
+def test_attachment_is_what_zenohs_own_serializer_makes():
+    """rmw_zenoh writes the attachment with zenoh-cpp's ext serializer (int64, int64, the gid
+    array): zenoh-python's decodes ours the same way."""
+    gid = wire.gid_of("@ros2_lv/0/x/0/1/MP/%/%/n/%t/std_msgs::msg::dds_::String_/h/::,10:,:,:,,")
+    raw = wire.Attachment(42, 1_700_000_000_123_456_789, gid).encode()
+    seq, stamp, got = zenoh.ext.z_deserialize(tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes],
+                                              zenoh.ZBytes(raw))
+    assert (seq, stamp, got) == (42, 1_700_000_000_123_456_789, gid)
+    assert wire.decode_attachment(raw).sequence_number == 42
+    with pytest.raises(SampleError, match="33 bytes"):
+        wire.decode_attachment(raw[:-1])
+
+
+class FakeNav2:
+    """A Nav2 robot as rmw_zenoh shows it, from raw Zenoh and rosbags alone: announces its
+    node, a /goal_pose subscription and an /odom publisher; drives at 0.5 m/s towards each
+    goal and publishes odometry at 20 Hz."""
+
+    def __init__(self, session: zenoh.Session, start=(5.2, 1.65, math.pi)):
+        self.ts = get_typestore(Stores.ROS2_HUMBLE)  # another store than the adapter's
+        self.session = session
+        self.x, self.y, self.theta = start
+        self.goals: list = []
+        self.speech: list[str] = []
+        self.attachments: list[bytes] = []
+        self.bad = 0
+        zid = str(session.info.zid())
+        lv = session.liveliness()
+        self.tokens = [
+            lv.declare_token(f"@ros2_lv/0/{zid}/0/0/NN/%/%/bt_navigator"),
+            lv.declare_token(f"@ros2_lv/0/{zid}/0/1/MS/%/%/bt_navigator/%goal_pose/"
+                             f"geometry_msgs::msg::dds_::PoseStamped_/"
+                             f"{PUBLISHED_HASHES['geometry_msgs/msg/PoseStamped']}/::,10:,:,:,,"),
+        ]
+        self.subs = [session.declare_subscriber(GOAL_KEY, self._on_goal),
+                     session.declare_subscriber(SPEECH_KEY, self._on_speech)]
+        self.odom = session.declare_publisher(ODOM_KEY)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drive, daemon=True)
+        self._thread.start()
+
+    def _on_goal(self, sample):
+        try:
+            msg = self.ts.deserialize_cdr(sample.payload.to_bytes(),
+                                          "geometry_msgs/msg/PoseStamped")
+        except Exception:
+            self.bad += 1
+            return
+        self.attachments.append(sample.attachment.to_bytes())
+        self.goals.append(msg)
+
+    def _on_speech(self, sample):
+        self.speech.append(self.ts.deserialize_cdr(sample.payload.to_bytes(),
+                                                   "std_msgs/msg/String").data)
+
+    def _drive(self):
+        T = self.ts.types
+        seq = 0
+        while not self._stop.wait(0.05):
+            v = 0.0
+            if self.goals:
+                g = self.goals[-1].pose
+                dx, dy = g.position.x - self.x, g.position.y - self.y
+                d = math.hypot(dx, dy)
+                step = min(d, 0.5 * 0.05)
+                if d > 1e-6:
+                    self.x += dx / d * step
+                    self.y += dy / d * step
+                    v = step / 0.05
+                if d < 0.01:
+                    q = g.orientation
+                    self.theta = math.atan2(2 * q.w * q.z, 1 - 2 * q.z * q.z)
+            now = time.time_ns()
+            header = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
+                frame_id="odom")
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=self.x, y=self.y, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](
+                    x=0.0, y=0.0, z=math.sin(self.theta / 2), w=math.cos(self.theta / 2)))
+            vec = T["geometry_msgs/msg/Vector3"]
+            msg = T["nav_msgs/msg/Odometry"](
+                header=header, child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                               covariance=np.zeros(36)),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](linear=vec(x=v, y=0.0, z=0.0),
+                                                       angular=vec(x=0.0, y=0.0, z=0.0)),
+                    covariance=np.zeros(36)))
+            seq += 1
+            attachment = zenoh.ext.z_serialize(
+                (zenoh.ext.Int64(seq), zenoh.ext.Int64(now), bytes(16)))
+            self.odom.put(bytes(self.ts.serialize_cdr(msg, "nav_msgs/msg/Odometry")),
+                          attachment=attachment)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        for s in self.subs:
+            s.undeclare()
+        for t in self.tokens:
+            t.undeclare()
+        self.odom.undeclare()
+
+
+def customer():
+    return PersonTrack(stamp_ns=0, frame_id="world", source="t", seq=0, track_id=7, x=1.2,
+                       y=3.2, vx=0.0, vy=0.0, speed=0.0, motion_angle_rad=0.0, height_m=1.7,
+                       state="confirmed", role="customer")
+
+
+def present(action_id="a1", text="This is the Sony RX100, a pocket camera."):
+    return RobotAction(stamp_ns=0, frame_id="world", source="t", seq=0, action_id=action_id,
+                       robot_id="robot-1", target_formation="present_object",
+                       target_location=Location(name="SONY", x=1.9, y=3.4), model_version="v",
+                       speech_text=text)
+
+
+def test_a_fake_nav2_receives_goals_and_its_odometry_closes_the_loop(zenoh_peers):
+    adapter_peer, nav2_peer, shop_peer = zenoh_peers(3, site=SITE)
+    states: list[RobotState] = []
+    subscribe_samples(shop_peer, keys.kind_expr("robot", "state", site=SITE),
+                      lambda key, s: states.append(s))
+    nav2 = FakeNav2(nav2_peer)
+    ctl = RobotController.from_site(SHOP, robot_id="robot-1")
+    try:
+        with Ros2Robot(adapter_peer, ctl, site=SITE) as robot:
+            # the adapter is a ROS 2 node to the robot: its tokens carry the published hashes
+            def tokens():
+                return [str(r.ok.key_expr) for r in
+                        nav2_peer.liveliness().get("@ros2_lv/0/**", timeout=2)]
+            wait_until(lambda: any("/MP/" in t and "%goal_pose" in t for t in tokens()),
+                       what="the adapter's /goal_pose publisher token")
+            found = tokens()
+            assert any("/NN/%/%/netrobot_robot_1" in t for t in found)
+            assert any("/MS/" in t and "%odom/nav_msgs::msg::dds_::Odometry_/"
+                       + PUBLISHED_HASHES["nav_msgs/msg/Odometry"] in t for t in found)
+            wait_until(lambda: states, what="robot state from the fake robot's odometry")
+            assert math.dist((states[-1].x, states[-1].y), (5.2, 1.65)) < 0.05  # at home
+            # garbage on /odom is counted and the loop goes on
+            nav2_peer.put(ODOM_KEY, b"\x00\x01\x00\x00garbage",
+                          attachment=wire.Attachment(1, 0, bytes(16)).encode())
+            wait_until(lambda: robot.counters["invalid.bad_cdr"] == 1, what="bad odometry")
+            actions = SamplePublisher(shop_peer, keys.key("behaviour", "action", "robot-1",
+                                                          site=SITE),
+                                      RobotAction.schema_name, source="behaviour")
+            tracks = SamplePublisher(shop_peer, keys.key("perception", "track", 7, site=SITE),
+                                     PersonTrack.schema_name, source="tracker")
+            assert actions.wait_for_subscribers() and tracks.wait_for_subscribers()
+            tracks.put(customer())
+            wait_until(lambda: robot.counters["steps"] > 0 and robot._tracks, what="customer")
+            actions.put(present())
+            wait_until(lambda: nav2.goals, what="a goal on /goal_pose")
+            goal = nav2.goals[0]
+            assert goal.header.frame_id == "map"
+            assert math.dist((goal.pose.position.x, goal.pose.position.y), SONY_SPOT) < 0.1
+            seq, stamp, gid = zenoh.ext.z_deserialize(
+                tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes], zenoh.ZBytes(nav2.attachments[0]))
+            assert seq == 1 and abs(stamp - time.time_ns()) < 5e9 and len(gid) == 16
+            wait_until(lambda: nav2.speech == ["This is the Sony RX100, a pocket camera."],
+                       what="the speech on /speech")
+            wait_until(lambda: states[-1].moving and states[-1].current_action_id == "a1",
+                       what="the robot moving under the action")
+            def arrived():
+                tracks.put(customer())  # the tracker keeps publishing the customer
+                return math.dist((states[-1].x, states[-1].y), SONY_SPOT) < 0.15 \
+                    and not states[-1].moving
+            wait_until(arrived, timeout=30,
+                       what="the robot at the Sony display, by its own odometry")
+            assert nav2.bad == 0
+            assert robot.counters["ros2.goals"] >= 1 and robot.counters["ros2.odom"] > 10
+    finally:
+        nav2.close()
