@@ -10,12 +10,15 @@ import pytest
 import zenoh
 import zenoh.ext
 from helpers import wait_until
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from rosbags.typesys import Stores, get_typestore
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.errors import ConfigError, SampleError
 from netrobot.messages import Location, PersonTrack, RobotAction, RobotState
+from netrobot.recording.recorder import Recorder, RecorderConfig
 from netrobot.robot.client import RobotController
 from netrobot.ros2 import wire
 from netrobot.ros2.adapter import Ros2Robot
@@ -187,8 +190,11 @@ def present(action_id="a1", text="This is the Sony RX100, a pocket camera."):
                        speech_text=text)
 
 
-def test_a_fake_nav2_receives_goals_and_its_odometry_closes_the_loop(zenoh_peers):
+def test_a_fake_nav2_receives_goals_and_its_odometry_closes_the_loop(zenoh_peers, tmp_path):
     adapter_peer, nav2_peer, shop_peer = zenoh_peers(3, site=SITE)
+    recorder = Recorder(shop_peer, RecorderConfig(output=tmp_path / "shop.mcap", key_exprs=(
+        keys.site_root(SITE), "0/**")), site=SITE)
+    recorder.start()
     states: list[RobotState] = []
     subscribe_samples(shop_peer, keys.kind_expr("robot", "state", site=SITE),
                       lambda key, s: states.append(s))
@@ -240,5 +246,43 @@ def test_a_fake_nav2_receives_goals_and_its_odometry_closes_the_loop(zenoh_peers
                        what="the robot at the Sony display, by its own odometry")
             assert nav2.bad == 0
             assert robot.counters["ros2.goals"] >= 1 and robot.counters["ros2.odom"] > 10
+            goals = len(nav2.goals)
     finally:
         nav2.close()
+        recorder.stop()
+    check_recording(recorder.writer.paths, goals=goals)
+
+
+def check_recording(paths, *, goals):
+    """The recording holds the ROS 2 topics as cdr under ros2msg definitions: mcap's own ROS
+    2 decoder (not netrobot's) reads every message, beside netrobot's JSON channels."""
+    by_topic: dict[str, list] = {}
+    schemas = {}
+    for path in paths:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            factory = Ros2DecoderFactory()
+            for schema, channel, message in reader.iter_messages(
+                    topics=[GOAL_KEY, SPEECH_KEY, ODOM_KEY]):
+                if "netrobot.invalid" in channel.metadata:
+                    continue
+                assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
+                decoded = factory.decoder_for(channel.message_encoding, schema)(message.data)
+                schemas[channel.topic] = (schema.name, channel.metadata["ros2.type_hash"])
+                by_topic.setdefault(channel.topic, []).append((message, decoded))
+            channels = {c.topic: c for c in reader.get_summary().channels.values()}
+    assert schemas == {
+        GOAL_KEY: ("geometry_msgs/msg/PoseStamped",
+                   PUBLISHED_HASHES["geometry_msgs/msg/PoseStamped"]),
+        SPEECH_KEY: ("std_msgs/msg/String", PUBLISHED_HASHES["std_msgs/msg/String"]),
+        ODOM_KEY: ("nav_msgs/msg/Odometry", PUBLISHED_HASHES["nav_msgs/msg/Odometry"])}
+    assert len(by_topic[GOAL_KEY]) == goals
+    assert [d.data for _, d in by_topic[SPEECH_KEY]] == [
+        "This is the Sony RX100, a pocket camera."]
+    first_goal, decoded = by_topic[GOAL_KEY][0]
+    assert decoded.header.frame_id == "map" and first_goal.sequence == 1
+    assert any("/robot/state/robot-1" in t and c.message_encoding == "json"
+               for t, c in channels.items())
+    # the invalid odometry is kept raw on its own channel, not on the good one
+    assert any(t == ODOM_KEY and c.metadata.get("netrobot.invalid") == "bad_cdr"
+               for t, c in [(c.topic, c) for c in channels.values()])

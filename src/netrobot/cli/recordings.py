@@ -17,6 +17,7 @@ from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import console, session_options, stop_event
 from netrobot.cli.paths import OUTPUT_FILE, RECORDING_OUTPUT
 from netrobot.errors import RecordingError, SampleError
+from netrobot.recording.channels import META_ROS2_GID
 from netrobot.recording.merge import DEFAULT_WINDOW_S, merge_files, sequence_gaps
 from netrobot.recording.player import Player, PlayOptions
 from netrobot.recording.reader import RecordedMessage, read_messages
@@ -24,6 +25,7 @@ from netrobot.recording.recorder import LinkGap, Recorder, RecorderConfig, read_
 from netrobot.recording.recover import recover as recover_file
 from netrobot.recording.summary import summarize
 from netrobot.recording.writer import RotationPolicy
+from netrobot.ros2 import wire as ros2
 
 topics_option = click.option(
     "--topics",
@@ -58,6 +60,9 @@ files_argument = click.argument(
     help="Close a chunk at least this often: the most a kill -9 can lose.",
 )
 @click.option("--no-validate", is_flag=True, help="Record without checking samples' schemas.")
+@click.option("--ros2-domain", "ros2_domains", type=click.IntRange(0, 232), multiple=True,
+              help="Also record this ROS 2 domain's topics (rmw_zenoh keys <domain>/**), as "
+                   "cdr under their ros2msg definitions (repeatable).")
 @click.option("--instance", help="Service instance name (default: recorder-<random>).")
 @session_options()
 def record(
@@ -68,17 +73,21 @@ def record(
     duration: float | None,
     flush_interval_s: float,
     no_validate: bool,
+    ros2_domains: tuple[int, ...],
     instance: str | None,
     settings: SessionSettings,
 ) -> None:
     """Record samples matching KEYEXPR (default netrobot/**) to MCAP.
 
     One channel per key, the sample's JSON Schema stored, zstd chunks, log time = receive
-    time, publish time = sample stamp. Bad samples are recorded raw and counted.
+    time, publish time = sample stamp. Bad samples are recorded raw and counted. A ROS 2
+    robot's messages on the bus (--ros2-domain, or KEYEXPR 0/**) are stored as cdr under
+    their ros2msg definitions, so Foxglove decodes them beside netrobot's channels.
     """
     config = RecorderConfig(
         output=output,
-        key_exprs=key_exprs or RecorderConfig().key_exprs,
+        key_exprs=(key_exprs or RecorderConfig().key_exprs)
+        + tuple(f"{domain}/**" for domain in ros2_domains),
         rotation=RotationPolicy(
             max_bytes=int(max_size_mb * 1e6) if max_size_mb else None,
             max_duration_s=max_duration_s,
@@ -239,6 +248,9 @@ def message_to_json(msg: RecordedMessage) -> dict:
         out["raw_bytes"] = len(msg.data)
         return out
     try:
+        if msg.metadata.get(META_ROS2_GID) is not None:  # a ROS 2 robot's message
+            out["data"] = ros2.as_builtins(ros2.deserialize(msg.data, msg.schema_name))
+            return out
         decoded = codec.decode(msg.wire(), key=msg.topic)
     except SampleError as exc:
         out["error"] = str(exc)

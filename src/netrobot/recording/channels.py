@@ -2,8 +2,11 @@
 
 Valid structured samples are stored verbatim as ``json`` messages under their bundled JSON
 Schema; depth frames as ROS 2 ``sensor_msgs/msg/Image`` CDR (Foxglove shows them), with the
-netrobot header fields kept in MCAP fields and channel metadata; anything that does not
-decode is stored raw on a channel marked ``netrobot.invalid`` so nothing is lost.
+netrobot header fields kept in MCAP fields and channel metadata; a ROS 2 robot's messages
+on the same bus (``rmw_zenoh`` keys, see :mod:`netrobot.ros2.wire`) verbatim as ``cdr``
+under their ``ros2msg`` definition, the attachment's timestamp and sequence number in the
+MCAP fields and its gid in the channel's metadata; anything that does not decode is stored
+raw on a channel marked ``netrobot.invalid`` so nothing is lost.
 """
 
 from __future__ import annotations
@@ -19,12 +22,15 @@ from netrobot import codec, keys, schemas
 from netrobot.errors import SampleError
 from netrobot.messages import SAMPLE_TYPES, DepthFrame, Stamp
 from netrobot.recording import cdr
+from netrobot.ros2 import wire as ros2
 
 META_ENCODING = "zenoh_encoding"
 META_INVALID = "netrobot.invalid"
 META_SOURCE = "netrobot.source"
 META_FRAMING = "netrobot.framing"
 ATTACHMENT_PREFIXED = "u32le-attachment-prefixed"
+META_ROS2_GID = "ros2.gid"
+META_ROS2_TYPE_HASH = "ros2.type_hash"
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +148,10 @@ def to_entry(
             reason = exc.reason if isinstance(exc, SampleError) else "schema"
             return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
         return _new_tuple(Entry, (route.channel, sample.stamp_ns, sample.seq & 0xFFFFFFFF, payload))
+    if key[:1].isdigit():
+        parsed = ros2.parse_data_key(key)
+        if parsed is not None:
+            return _ros2_entry(parsed, key, payload, encoding, attachment, receive_ns, validate)
     mime, schema_name = codec.split_encoding(encoding)
     if schema_name is None:
         schema_name = keys.schema_for_key(key)
@@ -166,6 +176,37 @@ def to_entry(
     except (SampleError, msgspec.DecodeError) as exc:
         reason = exc.reason if isinstance(exc, SampleError) else "schema"
         return invalid_entry(key, payload, encoding, attachment, receive_ns, reason)
+
+
+@functools.lru_cache(maxsize=4096)
+def _ros2_channel(key: str, msgtype: str, type_hash: str, encoding: str, gid: str) -> ChannelSpec:
+    return ChannelSpec(
+        key,
+        ros2.MESSAGE_ENCODING,
+        msgtype,
+        ros2.SCHEMA_ENCODING,
+        ros2.message_definition(msgtype),
+        ((META_ENCODING, encoding), (META_ROS2_GID, gid), (META_ROS2_TYPE_HASH, type_hash)),
+    )
+
+
+def _ros2_entry(parsed: ros2.DataKey, key: str, payload: bytes, encoding: str,
+                attachment: bytes | None, receive_ns: int, validate: bool) -> Entry:
+    """A ROS 2 message: kept as its CDR bytes under its type's definition, when the type is
+    one this netrobot knows with the hash on the key (another hash is another definition)."""
+    try:
+        if not ros2.known_type(parsed.msgtype):
+            raise SampleError("unknown_ros2_type", f"no definition of {parsed.msgtype}", key=key)
+        if parsed.type_hash not in (ros2.type_hash(parsed.msgtype), ros2.NO_TYPE_HASH):
+            raise SampleError("ros2_type_hash", f"{parsed.msgtype} with hash "
+                              f"{parsed.type_hash}, not {ros2.type_hash(parsed.msgtype)}", key=key)
+        att = ros2.decode_attachment(attachment)
+        if validate:
+            ros2.deserialize(payload, parsed.msgtype)
+    except SampleError as exc:
+        return invalid_entry(key, payload, encoding, attachment, receive_ns, exc.reason)
+    channel = _ros2_channel(key, parsed.msgtype, parsed.type_hash, encoding, att.gid.hex())
+    return Entry(channel, att.source_timestamp_ns, att.sequence_number & 0xFFFFFFFF, payload)
 
 
 def _depth_entry(key: str, payload: bytes, encoding: str, attachment: bytes | None) -> Entry:
@@ -210,6 +251,10 @@ def to_wire(
     if metadata.get(META_FRAMING) == ATTACHMENT_PREFIXED:
         (n,) = struct.unpack_from("<I", data)
         return codec.Wire(bytes(data[4 + n :]), encoding, bytes(data[4 : 4 + n]))
+    if META_ROS2_GID in metadata:  # a ROS 2 message: the attachment from the MCAP fields
+        gid = bytes.fromhex(metadata[META_ROS2_GID])
+        return codec.Wire(bytes(data), encoding,
+                          ros2.Attachment(sequence, publish_ns, gid).encode())
     image = cdr.decode_image(data)  # a depth frame stored as sensor_msgs/Image
     header = DepthFrame(
         stamp_ns=image.stamp_ns,

@@ -29,8 +29,6 @@ import struct
 from dataclasses import dataclass
 from typing import Any
 
-from rosbags.typesys import Stores, get_typestore
-
 from netrobot.errors import ConfigError, SampleError
 
 ADMIN_SPACE = "@ros2_lv"
@@ -38,6 +36,8 @@ NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 GID_SIZE = 16
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
+NO_TYPE_HASH = "TypeHashNotSupported"
+"""What Humble's ``rmw_zenoh`` writes in place of the hash."""
 DEFAULT_QOS = "::,10:,:,:,,"
 """Reliable, volatile, keep last 10: the compact QoS of ``rmw_zenoh``'s liveliness tokens
 (empty fields are the defaults; the depth is written, as for ``ros2 topic pub``)."""
@@ -49,7 +49,10 @@ _NAME = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 
 @functools.cache
 def typestore() -> Any:
-    """The ROS 2 type store every conversion uses (rosbags' Jazzy definitions)."""
+    """The ROS 2 type store every conversion uses (rosbags' Jazzy definitions; built on
+    first use, half a second, so that a recorder of no ROS 2 topic never pays for it)."""
+    from rosbags.typesys import Stores, get_typestore
+
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -176,3 +179,15 @@ def deserialize(payload: bytes | memoryview, msgtype: str) -> Any:
         return typestore().deserialize_cdr(payload, msgtype)
     except Exception as exc:  # rosbags raises assorted errors on short or wrong bytes
         raise SampleError("bad_cdr", f"{msgtype} does not decode: {exc}") from exc
+
+
+def as_builtins(message: Any) -> Any:
+    """A message object as plain dicts, lists and numbers (for JSON lines)."""
+    if hasattr(message, "__dataclass_fields__"):
+        return {name: as_builtins(getattr(message, name))
+                for name in message.__dataclass_fields__ if name != "__msgtype__"}
+    if hasattr(message, "tolist"):
+        return message.tolist()
+    if isinstance(message, list | tuple):
+        return [as_builtins(m) for m in message]
+    return message
