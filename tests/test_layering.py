@@ -30,6 +30,14 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                        "netrobot.demo"),
     "netrobot.learning": ("netrobot.robot", "netrobot.perception", "netrobot.cli",
                           "netrobot.demo"),
+    "netrobot.ros2": ("netrobot.learning", "netrobot.perception", "netrobot.cli",
+                      "netrobot.demo", "netrobot.view", "netrobot.deploy", "netrobot.phones"),
+    # the wire format is pure: the recorder stores ROS 2 topics with it
+    "netrobot.ros2.wire": ("netrobot.bus", "netrobot.service", "netrobot.robot",
+                           "netrobot.recording", "netrobot.shop", "netrobot.ros2.node",
+                           "netrobot.ros2.adapter", "netrobot.ros2.convert"),
+    "netrobot.recording": ("netrobot.ros2.node", "netrobot.ros2.adapter",
+                           "netrobot.ros2.convert", "netrobot.robot"),
 }
 
 

@@ -1,7 +1,10 @@
 """ROS 2 robots on the bus with no bridge: rmw_zenoh's wire format, checked against what ROS 2
 itself publishes, and a fake Nav2 (raw Zenoh + rosbags, none of netrobot.ros2) in the loop."""
 
+import json
 import math
+import subprocess
+import sys
 import threading
 import time
 
@@ -9,6 +12,7 @@ import numpy as np
 import pytest
 import zenoh
 import zenoh.ext
+from click.testing import CliRunner
 from helpers import wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
@@ -16,8 +20,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
+from netrobot.cli import cli
 from netrobot.errors import ConfigError, SampleError
 from netrobot.messages import Location, PersonTrack, RobotAction, RobotState
+from netrobot.recording.player import Player, PlayOptions
 from netrobot.recording.recorder import Recorder, RecorderConfig
 from netrobot.robot.client import RobotController
 from netrobot.ros2 import wire
@@ -286,3 +292,49 @@ def check_recording(paths, *, goals):
     # the invalid odometry is kept raw on its own channel, not on the good one
     assert any(t == ODOM_KEY and c.metadata.get("netrobot.invalid") == "bad_cdr"
                for t, c in [(c.topic, c) for c in channels.values()])
+
+
+def test_a_recorded_ros2_topic_cats_and_plays_back_as_it_was(zenoh_peers, tmp_path):
+    """A goal put by hand (raw Zenoh, zenoh's serializer) is recorded, printed by cat as the
+    message, and replayed on its key with the attachment it had."""
+    publisher_peer, recorder_peer, listener_peer = zenoh_peers(3)
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    goal = T["geometry_msgs/msg/PoseStamped"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=1_800_000_000, nanosec=5), frame_id="map"),
+        pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=1.5, y=2.5, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+    payload = bytes(ts.serialize_cdr(goal, "geometry_msgs/msg/PoseStamped"))
+    gid = bytes(range(16))
+    stamp = time.time_ns()
+    attachment = zenoh.ext.z_serialize((zenoh.ext.Int64(7), zenoh.ext.Int64(stamp), gid))
+    recorder = Recorder(recorder_peer, RecorderConfig(output=tmp_path / "goal.mcap",
+                                                      key_exprs=("0/**",)))
+    with recorder:
+        wait_until(lambda: recorder._subscribers, what="recorder subscription")
+        time.sleep(0.2)
+        publisher_peer.put(GOAL_KEY, payload, attachment=attachment)
+        wait_until(lambda: recorder.counters["recorded"] == 1, what="the goal recorded")
+    path = recorder.writer.paths[0]
+    lines = CliRunner().invoke(cli, ["cat", str(path)]).output.splitlines()
+    printed = json.loads(lines[0])
+    assert printed["schema"] == "geometry_msgs/msg/PoseStamped"
+    assert printed["sequence"] == 7 and printed["publish_time_ns"] == stamp
+    assert printed["data"]["pose"]["position"] == {"x": 1.5, "y": 2.5, "z": 0.0}
+    got = []
+    listener_peer.declare_subscriber(
+        "0/**", lambda s: got.append((str(s.key_expr), s.payload.to_bytes(),
+                                      s.attachment.to_bytes())))
+    time.sleep(0.2)
+    Player(publisher_peer, [path], PlayOptions(rate=0)).run()
+    wait_until(lambda: got, what="the replayed goal")
+    assert got == [(GOAL_KEY, payload, attachment.to_bytes())]
+
+
+def test_a_bad_topic_is_one_line_before_any_session():
+    proc = subprocess.run([sys.executable, "-m", "netrobot", "ros2", "--goal-topic", "goal pose"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "fully qualified" in proc.stderr and "Traceback" not in proc.stderr

@@ -101,8 +101,11 @@ def ros2(robot_id: str, model_dir: Path | None, domain_id: int, namespace: str,
     robot/state/<id>. Start the robot's rmw_zenoh session connected to this bus (or this
     command with -e to the robot's router).
     """
+    from netrobot.ros2 import wire
     from netrobot.ros2.adapter import Ros2Robot
 
+    for topic in (goal_topic, speech_topic, amcl_topic, odom_topic):
+        wire.check_topic(topic)  # before any session opens
     controller = _controller(site, robot_id, model_dir)
     stop = stop_event()
     with open_session(settings) as session:
