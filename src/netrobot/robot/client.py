@@ -198,6 +198,7 @@ class RobotClient(Service):
         self.track_timeout_s = track_timeout_s
         self.last_status: RobotStatus | None = None
         self._lock = threading.Lock()
+        self._kick = threading.Event()  # a new action: step now, not at the next tick
         self._action: RobotAction | None = None
         self._action_ns = 0  # the current action's stamp, never later than the clock
         self._tracks: dict[int, tuple[float, PersonTrack]] = {}
@@ -235,6 +236,7 @@ class RobotClient(Service):
                 return
             self._action, self._action_ns = action, stamp
         self.counters.incr("actions")
+        self._kick.set()
 
     def _on_track(self, key: str, track: object) -> None:
         if not isinstance(track, PersonTrack):
@@ -258,7 +260,12 @@ class RobotClient(Service):
     # -- control loop ------------------------------------------------------------------------
     def _loop(self) -> None:
         last = time.monotonic()
-        while not self.wait(self.period_s / max(1.0, self.speed) ** 0.5):
+        period = self.period_s / max(1.0, self.speed) ** 0.5
+        while not self.stopping:
+            self._kick.wait(period)
+            self._kick.clear()
+            if self.stopping:
+                break
             now = time.monotonic()
             dt, last = min(now - last, 0.5) * self.speed, now
             with self._lock:
