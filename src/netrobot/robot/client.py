@@ -26,7 +26,7 @@ import threading
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import zenoh
 
@@ -182,6 +182,9 @@ class RobotClient(Service):
     """The robot on the bus around a :class:`RobotController` (see the module docstring)."""
 
     name = "robot"
+    step_on_action: ClassVar[bool] = False
+    """Whether a new action is stepped on at once in the subscriber's callback (a short step)
+    rather than by the control thread woken for it (the simulated body's step drives)."""
 
     def __init__(self, session: zenoh.Session, controller: RobotController, *,
                  period_s: float = 0.1, track_timeout_s: float = 1.5, speed: float = 1.0,
@@ -199,6 +202,8 @@ class RobotClient(Service):
         self.last_status: RobotStatus | None = None
         self._lock = threading.Lock()
         self._kick = threading.Event()  # a new action: step now, not at the next tick
+        self._step_lock = threading.Lock()
+        self._last_step = time.monotonic()
         self._action: RobotAction | None = None
         self._action_ns = 0  # the current action's stamp, never later than the clock
         self._tracks: dict[int, tuple[float, PersonTrack]] = {}
@@ -219,6 +224,7 @@ class RobotClient(Service):
                               keys.kind_expr("behaviour", "customer_action", site=site),
                               self._on_customer_action, counters=self.counters),
         ]
+        self._last_step = time.monotonic()
         self.start_worker(self._loop, "control")
 
     # -- inputs (Zenoh threads: store and return) -------------------------------------------
@@ -236,7 +242,10 @@ class RobotClient(Service):
                 return
             self._action, self._action_ns = action, stamp
         self.counters.incr("actions")
-        self._kick.set()
+        if self.step_on_action:
+            self.tick()  # on Zenoh's thread: the step is short (a body that drives itself)
+        else:
+            self._kick.set()
 
     def _on_track(self, key: str, track: object) -> None:
         if not isinstance(track, PersonTrack):
@@ -259,15 +268,19 @@ class RobotClient(Service):
 
     # -- control loop ------------------------------------------------------------------------
     def _loop(self) -> None:
-        last = time.monotonic()
         period = self.period_s / max(1.0, self.speed) ** 0.5
         while not self.stopping:
             self._kick.wait(period)
             self._kick.clear()
             if self.stopping:
                 break
+            self.tick()
+
+    def tick(self) -> None:
+        """One control step now, from the inputs so far (the loop's, or a new action's)."""
+        with self._step_lock:
             now = time.monotonic()
-            dt, last = min(now - last, 0.5) * self.speed, now
+            dt, self._last_step = min(now - self._last_step, 0.5) * self.speed, now
             with self._lock:
                 for tid in [t for t, (seen, _) in self._tracks.items()
                             if now - seen > self.track_timeout_s]:

@@ -38,6 +38,7 @@ class Ros2Robot(RobotClient):
     """A Nav2 robot as netrobot's robot client (see the module docstring)."""
 
     name = "ros2-robot"
+    step_on_action = True  # deciding and sending a goal takes a tenth of a millisecond
 
     def __init__(self, session: zenoh.Session, controller: RobotController, *,
                  domain_id: int = 0, namespace: str = "", goal_topic: str = "/goal_pose",
@@ -115,13 +116,13 @@ class Ros2Robot(RobotClient):
         controller.decide(dt, action, tracks, hint)
         current = controller.action
         started = current is not None and current.action_id != self._started_action
+        target = controller.target
+        if target is not None and (started or self._goal_moved(target)):
+            self._send_goal(target)  # first: the goal is what the robot waits for
         if started and current is not None:
             self._started_action = current.action_id
             if current.speech_text:
                 self._send_speech(current.speech_text)
-        target = controller.target
-        if target is not None and (started or self._goal_moved(target)):
-            self._send_goal(target)
         arrived = target is not None and math.dist(reported.pose[:2], target[:2]) < self.arrived_m
         moving = bool(reported.moving) if reported.moving is not None else not arrived
         return controller.status(moving=moving and not arrived, arrived=arrived)
