@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,10 +18,13 @@ from helpers import wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from rosbags.typesys import Stores, get_typestore
+from test_deploy_render import exec_start
 
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.cli import cli
+from netrobot.deploy import render
+from netrobot.deploy.topology import load_topology
 from netrobot.errors import ConfigError, SampleError
 from netrobot.messages import Location, PersonTrack, RobotAction, RobotState
 from netrobot.recording.player import Player, PlayOptions
@@ -31,6 +35,7 @@ from netrobot.ros2.adapter import Ros2Robot
 from netrobot.shop.site import load_site
 
 SHOP = load_site("camera-shop")
+ROS2_SHOP = Path(__file__).resolve().parents[1] / "deploy" / "ros2-shop.yaml"
 SITE = "test"
 SONY_SPOT = (1.95, 3.45)
 
@@ -338,3 +343,23 @@ def test_a_bad_topic_is_one_line_before_any_session():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "fully qualified" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_shop_with_a_ros2_robot_renders(tmp_path, monkeypatch):
+    """deploy/ros2-shop.yaml: the adapter's unit runs `netrobot ros2` with the real options,
+    the recorder keeps domain 0, and the ROS 2 robot's host (no netrobot service) gets a
+    client config and a user of its own for its rmw_zenohd to link to the site router."""
+    topology = load_topology(ROS2_SHOP)
+    files = render.render(topology, {h: f"pw-{h}" for h in topology.hosts})
+    argv = exec_start(files["compute/systemd/netrobot-ros2-robot.service"])
+    assert argv[2] == "ros2"
+    with cli.commands["ros2"].make_context("ros2", argv[3:]) as ctx:
+        assert ctx.params["robot_id"] == "robot-1" and ctx.params["domain_id"] == 0
+    recorder = exec_start(files["compute/systemd/netrobot-recorder.service"])
+    with cli.commands["record"].make_context("record", recorder[3:]) as ctx:
+        assert ctx.params["ros2_domains"] == (0,)
+    robot = zenoh.Config.from_json5(files["nav2-robot/client.json5"])
+    assert json.loads(robot.get_json("connect/endpoints")) == ["tls/10.0.0.1:7447"]
+    router = json.loads(files["compute/router.json5"].split("\n", 1)[1])
+    free = next(p for p in router["access_control"]["policies"] if p["id"] == "unrestricted")
+    assert "nav2-robot" in free["subjects"] and "compute" in free["subjects"]

@@ -46,6 +46,10 @@ MANIFESTS: dict[str, CommandManifest] = {
         "behaviour", ("behaviour/customer_action/*", "behaviour/action/{--robot-id}"),
         {"--robot-id": "robot-1"}),
     "robot": CommandManifest("robot", ("robot/state/{--id}",), {"--id": "robot-1"}),
+    # and, outside the site's keys, ROS 2's own (<domain>/<topic>/..., @ros2_lv/<domain>/...):
+    # a host running it is left out of the acl, whose keys are the site's
+    "ros2": CommandManifest("ros2-robot", ("robot/state/{--robot-id}",),
+                            {"--robot-id": "robot-1"}),
     "announce": CommandManifest(None, ("learning/model/*",)),
     "view": CommandManifest("view"),
     "simulate": CommandManifest(
