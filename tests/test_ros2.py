@@ -175,8 +175,8 @@ class FakeNav2:
             seq += 1
             attachment = zenoh.ext.z_serialize(
                 (zenoh.ext.Int64(seq), zenoh.ext.Int64(now), bytes(16)))
-            self.odom.put(bytes(self.ts.serialize_cdr(msg, "nav_msgs/msg/Odometry")),
-                          attachment=attachment)
+            self.last_odom = bytes(self.ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+            self.odom.put(self.last_odom, attachment=attachment)
 
     def close(self):
         self._stop.set()
@@ -229,6 +229,11 @@ def test_a_fake_nav2_receives_goals_and_its_odometry_closes_the_loop(zenoh_peers
             nav2_peer.put(ODOM_KEY, b"\x00\x01\x00\x00garbage",
                           attachment=wire.Attachment(1, 0, bytes(16)).encode())
             wait_until(lambda: robot.counters["invalid.bad_cdr"] == 1, what="bad odometry")
+            # good odometry with no attachment (an older rmw_zenoh's) is counted, and used
+            odom_before = robot.counters["ros2.odom"]
+            nav2_peer.put(ODOM_KEY, nav2.last_odom)
+            wait_until(lambda: robot.counters["invalid.bad_attachment"] == 1
+                       and robot.counters["ros2.odom"] > odom_before, what="no attachment")
             actions = SamplePublisher(shop_peer, keys.key("behaviour", "action", "robot-1",
                                                           site=SITE),
                                       RobotAction.schema_name, source="behaviour")
@@ -281,7 +286,7 @@ def check_recording(paths, *, goals):
                 decoded = factory.decoder_for(channel.message_encoding, schema)(message.data)
                 schemas[channel.topic] = (schema.name, channel.metadata["ros2.type_hash"])
                 by_topic.setdefault(channel.topic, []).append((message, decoded))
-            channels = {c.topic: c for c in reader.get_summary().channels.values()}
+            channels = list(reader.get_summary().channels.values())
     assert schemas == {
         GOAL_KEY: ("geometry_msgs/msg/PoseStamped",
                    PUBLISHED_HASHES["geometry_msgs/msg/PoseStamped"]),
@@ -292,11 +297,11 @@ def check_recording(paths, *, goals):
         "This is the Sony RX100, a pocket camera."]
     first_goal, decoded = by_topic[GOAL_KEY][0]
     assert decoded.header.frame_id == "map" and first_goal.sequence == 1
-    assert any("/robot/state/robot-1" in t and c.message_encoding == "json"
-               for t, c in channels.items())
-    # the invalid odometry is kept raw on its own channel, not on the good one
-    assert any(t == ODOM_KEY and c.metadata.get("netrobot.invalid") == "bad_cdr"
-               for t, c in [(c.topic, c) for c in channels.values()])
+    assert any(c.topic.endswith("/robot/state/robot-1") and c.message_encoding == "json"
+               for c in channels)
+    # the invalid odometry is kept raw on channels of its own, not on the good one
+    assert {c.metadata.get("netrobot.invalid") for c in channels if c.topic == ODOM_KEY} == {
+        None, "bad_cdr", "bad_attachment"}
 
 
 def test_a_recorded_ros2_topic_cats_and_plays_back_as_it_was(zenoh_peers, tmp_path):

@@ -82,13 +82,13 @@ class Ros2Robot(RobotClient):
         if self.node is not None:
             self.node.close()
 
-    def _on_amcl(self, msg: Any, _attachment: wire.Attachment) -> None:
+    def _on_amcl(self, msg: Any, _attachment: wire.Attachment | None) -> None:
         pose = convert.robot_pose(msg, convert.POSE_COV_STAMPED)
         with self._pose_lock:
             self._amcl = (time.monotonic(), pose)
         self.counters.incr("ros2.amcl_pose")
 
-    def _on_odom(self, msg: Any, _attachment: wire.Attachment) -> None:
+    def _on_odom(self, msg: Any, _attachment: wire.Attachment | None) -> None:
         pose = convert.robot_pose(msg, convert.ODOMETRY)
         with self._pose_lock:
             self._odom = (time.monotonic(), pose)

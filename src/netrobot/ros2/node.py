@@ -26,7 +26,8 @@ log = logging.getLogger(__name__)
 _node_ids = itertools.count()
 """Node ids are unique per session, as in one ROS 2 context; one counter per process is that."""
 
-MessageHandler = Callable[[Any, wire.Attachment], None]
+MessageHandler = Callable[[Any, wire.Attachment | None], None]
+"""Called with each decoded message and its attachment (None when it had none we read)."""
 
 
 class Ros2Publisher:
@@ -63,7 +64,9 @@ class Ros2Publisher:
 
 
 class Ros2Subscription:
-    """One topic's subscription: every message decoded to ``handler(message, attachment)``."""
+    """One topic's subscription: every message decoded to ``handler(message, attachment)``;
+    one whose attachment is missing or not rmw_zenoh's (an older release wrote another
+    layout) is delivered all the same, counted ``invalid.bad_attachment``."""
 
     def __init__(self, session: zenoh.Session, token: str, key_expr: str, msgtype: str,
                  handler: MessageHandler, counters: Counters) -> None:
@@ -75,13 +78,18 @@ class Ros2Subscription:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         try:
-            raw = sample.attachment.to_bytes() if sample.attachment is not None else None
-            attachment = wire.decode_attachment(raw)
             message = wire.deserialize(sample.payload.to_bytes(), self.msgtype)
         except SampleError as exc:
             self._counters.incr(f"invalid.{exc.reason}")
             log.warning("%s: %s", sample.key_expr, exc)
             return
+        attachment = None
+        try:
+            raw = sample.attachment.to_bytes() if sample.attachment is not None else None
+            attachment = wire.decode_attachment(raw)
+        except SampleError as exc:  # counted; the message itself is good (an older rmw_zenoh)
+            self._counters.incr(f"invalid.{exc.reason}")
+            log.debug("%s: %s", sample.key_expr, exc)
         try:
             self._handler(message, attachment)
         except Exception:
