@@ -186,7 +186,8 @@ def _ros2_channel(key: str, msgtype: str, type_hash: str, encoding: str, gid: st
         msgtype,
         ros2.SCHEMA_ENCODING,
         ros2.message_definition(msgtype),
-        ((META_ENCODING, encoding), (META_ROS2_GID, gid), (META_ROS2_TYPE_HASH, type_hash)),
+        ((META_ENCODING, encoding), (META_ROS2_GID, gid), (META_ROS2_TYPE_HASH, type_hash),
+         (META_SOURCE, gid)),  # the publisher, whose sequence numbers `info` checks
     )
 
 
