@@ -368,3 +368,46 @@ def test_a_shop_with_a_ros2_robot_renders(tmp_path, monkeypatch):
     router = json.loads(files["compute/router.json5"].split("\n", 1)[1])
     free = next(p for p in router["access_control"]["policies"] if p["id"] == "unrestricted")
     assert "nav2-robot" in free["subjects"] and "compute" in free["subjects"]
+
+
+def amcl_pose(ts, x, y, frame="map"):
+    T = ts.types
+    now = time.time_ns()
+    msg = T["geometry_msgs/msg/PoseWithCovarianceStamped"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=now // 10**9, nanosec=now % 10**9),
+            frame_id=frame),
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+            covariance=np.zeros(36)))
+    return bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/PoseWithCovarianceStamped"))
+
+
+def test_localisation_wins_over_odometry_while_it_arrives(zenoh_peers):
+    adapter_peer, nav2_peer, shop_peer = zenoh_peers(3, site=SITE)
+    states: list[RobotState] = []
+    subscribe_samples(shop_peer, keys.kind_expr("robot", "state", site=SITE),
+                      lambda key, s: states.append(s))
+    nav2 = FakeNav2(nav2_peer)  # odometry at the robot's home, (5.2, 1.65)
+    amcl_key = ("0/amcl_pose/geometry_msgs::msg::dds_::PoseWithCovarianceStamped_/"
+                + PUBLISHED_HASHES["geometry_msgs/msg/PoseWithCovarianceStamped"])
+    ctl = RobotController.from_site(SHOP, robot_id="robot-1")
+    try:
+        with Ros2Robot(adapter_peer, ctl, site=SITE, localisation_timeout_s=0.5) as robot:
+            wait_until(lambda: states and math.dist((states[-1].x, states[-1].y),
+                                                    (5.2, 1.65)) < 0.05, what="odometry")
+            attachment = wire.Attachment(1, time.time_ns(), bytes(16)).encode()
+
+            def localised():
+                nav2_peer.put(amcl_key, amcl_pose(nav2.ts, 3.0, 2.0), attachment=attachment)
+                return math.dist((states[-1].x, states[-1].y), (3.0, 2.0)) < 0.01
+            wait_until(localised, what="the state at the localisation's pose")
+            wait_until(lambda: math.dist((states[-1].x, states[-1].y), (5.2, 1.65)) < 0.05,
+                       what="odometry again once localisation stops")
+            nav2_peer.put(amcl_key, amcl_pose(nav2.ts, 3.0, 2.0, frame="odom"),
+                          attachment=attachment)
+            wait_until(lambda: robot.counters["ros2.other_frame"] == 1, what="another frame")
+    finally:
+        nav2.close()

@@ -15,11 +15,13 @@ say) with a body that drives itself. Each control step it
 * publishes ``robot/state/<robot_id>`` at the robot's pose, so the tracker labels the
   robot's track and the behaviour service sees it.
 
-Nothing is sent before the robot reported a pose (``waiting_for_pose`` counts those steps).
+Nothing is sent before the robot reported a pose (``waiting_for_pose`` counts those steps);
+a localisation in another frame than the goals' is used and counted (``ros2.other_frame``).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -32,6 +34,8 @@ from netrobot.messages import PersonTrack, RobotAction
 from netrobot.robot.client import RobotClient, RobotController, RobotStatus
 from netrobot.ros2 import convert, wire
 from netrobot.ros2.node import Ros2Node, Ros2Publisher
+
+log = logging.getLogger(__name__)
 
 
 class Ros2Robot(RobotClient):
@@ -84,6 +88,11 @@ class Ros2Robot(RobotClient):
 
     def _on_amcl(self, msg: Any, _attachment: wire.Attachment | None) -> None:
         pose = convert.robot_pose(msg, convert.POSE_COV_STAMPED)
+        if pose.frame_id != self.frame_id:  # taken all the same: only the map frame is known
+            if not self.counters["ros2.other_frame"]:
+                log.warning("%s: %s is in frame %r, not %r: is the robot's map the site's?",
+                            self.instance, self.topics["amcl"], pose.frame_id, self.frame_id)
+            self.counters.incr("ros2.other_frame")
         with self._pose_lock:
             self._amcl = (time.monotonic(), pose)
         self.counters.incr("ros2.amcl_pose")
