@@ -106,6 +106,8 @@ def ros2(robot_id: str, model_dir: Path | None, domain_id: int, namespace: str,
 
     for topic in (goal_topic, speech_topic, amcl_topic, odom_topic):
         wire.check_topic(topic)  # before any session opens
+    if namespace:
+        wire.check_topic(namespace, "namespace")
     controller = _controller(site, robot_id, model_dir)
     stop = stop_event()
     with open_session(settings) as session:

@@ -53,7 +53,7 @@ class Ros2Robot(RobotClient):
                  **kwargs: Any) -> None:
         super().__init__(session, controller, **kwargs)
         self.domain_id = domain_id
-        self.namespace = namespace
+        self.namespace = wire.check_topic(namespace, "namespace") if namespace else ""
         self.topics = {name: wire.check_topic(topic) for name, topic in (
             ("goal", goal_topic), ("speech", speech_topic), ("amcl", amcl_topic),
             ("odom", odom_topic))}

@@ -80,10 +80,11 @@ def known_type(msgtype: str) -> bool:
     return msgtype in typestore().fielddefs
 
 
-def check_topic(topic: str) -> str:
-    """A fully qualified topic name (``/goal_pose``, ``/robot1/odom``); ConfigError if not."""
+def check_topic(topic: str, what: str = "topic") -> str:
+    """A fully qualified name (``/goal_pose``, ``/robot1/odom``); ConfigError if not."""
     if not _NAME.match(topic):
-        raise ConfigError(f"ROS 2 topic {topic!r} is not a fully qualified name like /goal_pose")
+        raise ConfigError(f"ROS 2 {what} {topic!r} is not a fully qualified name like "
+                          f"/goal_pose")
     return topic
 
 
