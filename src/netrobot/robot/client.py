@@ -279,6 +279,8 @@ class RobotClient(Service):
     def tick(self) -> None:
         """One control step now, from the inputs so far (the loop's, or a new action's)."""
         with self._step_lock:
+            if self.stopping:  # a callback's step after stop(): its publishers may be gone
+                return
             now = time.monotonic()
             dt, self._last_step = min(now - self._last_step, 0.5) * self.speed, now
             with self._lock:

@@ -83,8 +83,9 @@ class Ros2Robot(RobotClient):
         super().setup()
 
     def teardown(self) -> None:
-        if self.node is not None:
-            self.node.close()
+        with self._step_lock:  # a step in an action's callback finishes first
+            if self.node is not None:
+                self.node.close()
 
     def _on_amcl(self, msg: Any, _attachment: wire.Attachment | None) -> None:
         pose = convert.robot_pose(msg, convert.POSE_COV_STAMPED)
