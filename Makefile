@@ -20,16 +20,23 @@ $(JS_STAMP): $(JS)/package.json $(JS)/package-lock.json
 	if command -v npm >/dev/null 2>&1; then cd $(JS) && npm ci --silent --no-audit --no-fund && touch node_modules/.installed-stamp; fi
 
 # Debian packages the tests drive for real: headless Chromium for the phone page, espeak-ng
-# to speak a WAV for the server-side recogniser. Installed when missing and apt-get can
-# (as root); where neither, those tests skip and say why.
-SYSTEM_PACKAGES := chromium espeak-ng
+# to speak a WAV for the server-side recogniser, libfreenect with its replay library fakenect
+# (and headers, to build libfreenect's Python binding 'freenect' into the venv) for the Kinect
+# driver. Installed when missing and apt-get can (as root); where neither, those tests skip
+# and say why.
+SYSTEM_PACKAGES := chromium espeak-ng libfreenect-bin libfreenect-dev
+FREENECT_STAMP := $(VENV)/.freenect-stamp
 system-deps:
-	@missing=""; for p in $(SYSTEM_PACKAGES); do command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || command -v $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ] && command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
 	fi
 
-test: $(STAMP) $(JS_STAMP) system-deps
+# libfreenect's binding is not on Debian 12 as a package: built from PyPI against its headers.
+$(FREENECT_STAMP): $(STAMP) | system-deps
+	if [ -f /usr/include/libfreenect/libfreenect.h ]; then $(BIN)/python -m pip install --quiet 'freenect>=0.1' && touch $@; fi
+
+test: $(STAMP) $(JS_STAMP) system-deps $(FREENECT_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 

@@ -61,7 +61,7 @@ def test_units_run_the_service_commands_with_backoff(shop, files):
             config = "router.json5" if service.command == "router" else "client.json5"
             mode = "router" if service.command == "router" else "client"
             # every service runs as <host>.<name>: the ACL ties its token and health to it
-            named = ([] if service.command in ("router", "kinect")
+            named = ([] if service.command == "router"
                      else ["--instance", f"{host}.{service.name}"])
             assert argv == ["/usr/bin/env", "netrobot", service.command,
                             "--config", f"/etc/netrobot/{host}/{config}", "--mode", mode,
@@ -171,8 +171,9 @@ def test_router_config_listens_with_tls_users_and_acl(files):
     assert {"put", "liveliness_token"} <= set(rules["robot-put"]["messages"])
     assert rules["sensors-1-put"]["key_exprs"] == [f"netrobot/camera-shop/{k}" for k in (
         "perception/depth/kinect-1", "perception/detections/kinect-1",
-        "system/alive/detector/sensors-1.detect-1", "system/alive/recorder/sensors-1.buffer",
-        "system/health/sensors-1.buffer", "system/health/sensors-1.detect-1")]
+        "system/alive/depth-camera/sensors-1.kinect-1", "system/alive/detector/sensors-1.detect-1",
+        "system/alive/recorder/sensors-1.buffer", "system/health/sensors-1.buffer",
+        "system/health/sensors-1.detect-1", "system/health/sensors-1.kinect-1")]
     assert rules["robot-subscribe"]["key_exprs"] == [
         "netrobot/camera-shop/behaviour/action/robot-1",
         "netrobot/camera-shop/behaviour/customer_action/**",

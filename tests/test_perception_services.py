@@ -12,7 +12,6 @@ from helpers import wait_until
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.clock import ServiceClock
-from netrobot.errors import ConfigError
 from netrobot.messages import DepthFrame, PersonTrack, RobotState
 from netrobot.perception.detector import PersonDetector
 from netrobot.perception.services import DetectorService, TrackerService
@@ -107,19 +106,6 @@ def test_a_silent_sensor_degrades_tracks_instead_of_crashing(pipeline):
     wait_until(lambda: tracks[-1].state == "confirmed", what="re-acquired")
     assert tracks[-1].track_id == first, "identity kept through a short gap"
     assert det.counters["errors"] == 0 and trk.counters["updates"] > 0
-
-
-def test_kinect_without_freenect_is_a_clear_error():
-    pytest.importorskip("netrobot.perception.kinect")
-    try:
-        import freenect  # noqa: F401
-        pytest.skip("freenect is installed here")
-    except ImportError:
-        pass
-    from netrobot.perception.kinect import kinect_frames
-
-    with pytest.raises(ConfigError, match="freenect"):
-        next(kinect_frames(0))
 
 
 def test_export_atc_of_a_simulated_recording(tmp_path):

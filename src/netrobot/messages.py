@@ -54,6 +54,8 @@ Seconds = Annotated[float, msgspec.Meta(ge=0, le=1e10)]
 Figure = Annotated[float, msgspec.Meta(ge=-1e12, le=1e12)]
 Unit = Annotated[float, msgspec.Meta(ge=0, le=1)]
 Pixels = Annotated[int, msgspec.Meta(ge=8, le=4096)]
+Focal = Annotated[float, msgspec.Meta(gt=0, le=100_000)]
+PrincipalPoint = Annotated[float, msgspec.Meta(ge=-4096, le=8192)]
 Covariance = Annotated[
     list[Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]], msgspec.Meta(min_length=4, max_length=4)
 ]
@@ -104,6 +106,11 @@ class DepthFrame(Sample, frozen=True):
     height: Pixels
     encoding: Literal["16UC1"] = "16UC1"
     depth_unit_m: Annotated[float, msgspec.Meta(gt=0, le=1)] = 0.001
+    fx: Focal | None = None
+    """The device's intrinsics in pixels (None: not reported; the site's sensor model holds)."""
+    fy: Focal | None = None
+    cx: PrincipalPoint | None = None
+    cy: PrincipalPoint | None = None
 
 
 class PersonDetection(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):

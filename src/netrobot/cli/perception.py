@@ -12,6 +12,7 @@ from netrobot.bus.session import SessionSettings, open_session
 from netrobot.cli.options import service_options, session_options, stop_event
 from netrobot.cli.paths import OUTPUT_FILE
 from netrobot.messages import PersonTrack
+from netrobot.perception.drivers import DRIVERS
 from netrobot.shop.site import Site
 
 
@@ -56,26 +57,31 @@ def track(settings: SessionSettings, service: dict) -> None:
 
 
 @click.command()
-@click.option("--index", type=int, default=0, show_default=True, help="Kinect device index.")
+@click.option("--driver", type=click.Choice(DRIVERS), default="freenect", show_default=True,
+              help="freenect: Kinect v1 (libfreenect); realsense: Intel RealSense "
+                   "(pyrealsense2); orbbec: Orbbec (pyorbbecsdk2).")
 @click.option("--sensor", "sensor_id", required=True, help="Sensor id to publish as.")
+@click.option("--index", type=int, default=0, show_default=True,
+              help="Device index (freenect, orbbec).")
+@click.option("--serial", default=None, help="Camera serial number (realsense).")
+@click.option("--playback", type=click.Path(exists=True, path_type=Path), default=None,
+              help="Replay a recording through the vendor library instead of a camera: a "
+                   "fakenect dump directory (freenect) or an SDK recording (realsense).")
+@service_options(speed=False)
 @session_options()
-def kinect(index: int, sensor_id: str, settings: SessionSettings) -> None:
-    """Publish a real Kinect v1's depth frames (needs libfreenect's 'freenect' module)."""
-    from netrobot.bus.pubsub import SamplePublisher
-    from netrobot.messages import DepthFrame
-    from netrobot.perception.kinect import kinect_frames
+def kinect(driver: str, sensor_id: str, index: int, serial: str | None, playback: Path | None,
+           settings: SessionSettings, service: dict) -> None:
+    """Publish a ceiling depth camera's frames with its intrinsics and depth unit; a camera
+    that goes away is reopened (drops and resets are counted in health)."""
+    from netrobot.perception.camera_service import DepthCameraService
+    from netrobot.perception.drivers import make_source
 
-    frames = kinect_frames(index)
+    source = make_source(driver, index=index, serial=serial, playback=playback)
     stop = stop_event()
-    with open_session(settings) as session:
-        pub = SamplePublisher(session, keys.key("perception", "depth", sensor_id,
-                                                site=settings.site),
-                              DepthFrame.schema_name, source=sensor_id)
-        for stamp, depth in frames:
-            if stop.is_set():
-                break
-            pub.put_depth(DepthFrame(stamp_ns=stamp, frame_id=sensor_id, source=sensor_id, seq=0,
-                                     width=depth.shape[1], height=depth.shape[0]), depth)
+    with open_session(settings) as session, DepthCameraService(
+            session, source, sensor_id=sensor_id, site=settings.site, **service) as camera:
+        while not stop.wait(0.1) and not camera.finished.is_set():
+            pass
 
 
 @click.command("export-atc")

@@ -35,7 +35,7 @@ class CommandManifest:
 MANIFESTS: dict[str, CommandManifest] = {
     "router": CommandManifest(None),
     "record": CommandManifest("recorder"),
-    "kinect": CommandManifest(None, ("perception/depth/{--sensor}",)),
+    "kinect": CommandManifest("depth-camera", ("perception/depth/{--sensor}",)),
     "detect": CommandManifest("detector", ("perception/detections/{--sensor}",)),
     "track": CommandManifest("tracker", ("perception/track/*",)),
     "phones": CommandManifest("phones", ("speech/utterance/*", "speech/association/*")),

@@ -20,7 +20,7 @@ import zenoh
 from netrobot import codec, keys
 from netrobot.bus.pubsub import RawSample, to_raw
 from netrobot.errors import SampleError
-from netrobot.messages import PersonDetection, PersonDetections, PersonTrack, RobotState
+from netrobot.messages import DepthFrame, PersonDetection, PersonDetections, PersonTrack, RobotState
 from netrobot.perception.types import Detection, TrackEstimate
 from netrobot.service import Service
 
@@ -44,6 +44,15 @@ def detections_of(message: PersonDetections) -> list[Detection]:
             for d in message.detections]
 
 
+def millimetres(header: DepthFrame, pixels: np.ndarray) -> np.ndarray:
+    """A frame's pixels in millimetres, what the detector reads (cameras whose unit is not
+    1 mm, e.g. a RealSense at 0.1 mm, are rescaled)."""
+    if abs(header.depth_unit_m - 0.001) < 1e-9:
+        return np.asarray(pixels)
+    mm = np.rint(pixels * (header.depth_unit_m * 1000.0))
+    return np.clip(mm, 0, 65535).astype(np.uint16)
+
+
 class DetectorService(Service):
     """Depth frames of one sensor in, person detections of that sensor out."""
 
@@ -64,7 +73,7 @@ class DetectorService(Service):
         header, pixels = codec.decode_depth(raw.wire, key=raw.key)
         if not self.clock.admits(header.stamp_ns):
             raise SampleError("clock", f"frame stamped {header.stamp_ns}", key=raw.key)
-        found = self.detector.detect(np.asarray(pixels), header.stamp_ns)
+        found = self.detector.detect(millimetres(header, pixels), header.stamp_ns)
         self.publish("perception", "detections", self.sensor_id,
                      detection_message(self.sensor_id, header.stamp_ns, found))
         self.counters.incr("frames")
