@@ -39,6 +39,7 @@ from netrobot.perception.metrics import clear_mot
 from netrobot.perception.services import DetectorService, TrackerService
 from netrobot.perception.tracker import Tracker
 from netrobot.shop.camera import CameraModel
+from netrobot.shop.site import Site
 from netrobot.sim.behaviour import browser, shop_day
 from netrobot.sim.depth import DepthRenderer, PersonPose
 from netrobot.sim.scenario import Scenario, load_scenario
@@ -52,13 +53,17 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def make_pipeline(scenario: Scenario, seed: int
+def make_pipeline(scenario: Scenario, seed: int, *, installed: Site | None = None,
+                  assumed: Site | None = None
                   ) -> tuple[list[DepthRenderer], list[PersonDetector]]:
-    renderers = [DepthRenderer(scenario.site, s, seed=seed + i)
-                 for i, s in enumerate(scenario.site.sensors)]
+    """Renderers from the ``installed`` poses (default: the site's), detectors that assume
+    the ``assumed`` ones (default: the site's), sensor by sensor."""
+    installed, assumed = installed or scenario.site, assumed or scenario.site
+    renderers = [DepthRenderer(installed, s, seed=seed + i)
+                 for i, s in enumerate(installed.sensors)]
     detectors = []
-    for r in renderers:
-        det = PersonDetector(camera=CameraModel.from_sensor(r.sensor), sensor_id=r.sensor.id)
+    for r, sensor in zip(renderers, assumed.sensors, strict=True):
+        det = PersonDetector(camera=CameraModel.from_sensor(sensor), sensor_id=sensor.id)
         learn_empty_shop(det, r)
         detectors.append(det)
     return renderers, detectors
@@ -89,8 +94,9 @@ def _delayed(script, delay_s: float):
     yield from script
 
 
-def track_offline(scenario: Scenario, frames, seed: int) -> dict[str, Any]:
-    renderers, detectors = make_pipeline(scenario, seed)
+def track_offline(scenario: Scenario, frames, seed: int, *, installed: Site | None = None,
+                  assumed: Site | None = None) -> dict[str, Any]:
+    renderers, detectors = make_pipeline(scenario, seed, installed=installed, assumed=assumed)
     tracker = Tracker()
     gt_frames, hyp_frames, costs = [], [], []
     duplicates: set[int] = set()

@@ -45,6 +45,10 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
     help="Render ceiling depth frames (slower; ground-truth tracks are always there).",
 )
 @click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with depth).")
+@click.option("--installation-error", is_flag=True,
+              help="Render depth from sensor poses off the site file's by a seeded installation "
+                   "error (5 cm in x, y and height, 2 deg in yaw, standard deviations), as in a "
+                   "shop before calibration.")
 @click.option(
     "--plot",
     "plot_path",
@@ -71,6 +75,7 @@ def simulate(
     output: Path,
     depth: bool,
     rate_hz: float | None,
+    installation_error: bool,
     plot_path: Path | None,
     live: bool,
     speed: float,
@@ -93,6 +98,7 @@ def simulate(
         _run_live(shop, interactions, seed, depth, rate_hz, speed, settings, service)
         return
     from netrobot.sim.batch import simulate_to_mcap
+    from netrobot.sim.installation import installed_site
 
     result = simulate_to_mcap(
         shop,
@@ -102,6 +108,7 @@ def simulate(
         depth=depth,
         rate_hz=rate_hz,
         keep_frames=plot_path is not None,
+        installed=installed_site(shop.site, seed=seed) if installation_error else None,
     )
     for path in result.paths:
         click.echo(str(path))

@@ -95,6 +95,19 @@ SENSOR_MODELS: dict[str, dict[str, float]] = {
 }
 
 
+class SensorCalibration(_Spec, kw_only=True):
+    """How ``netrobot calibrate`` measured a sensor's pose: 1-sigma uncertainties, the
+    tilt it found (the camera model assumes a level sensor), and the evidence."""
+
+    sigma_x_m: float
+    sigma_y_m: float
+    sigma_yaw_deg: float
+    tilt_deg: float
+    observations: int
+    """Detections of people matched with another sensor's (or on a marked point)."""
+    residual_rms_m: float
+
+
 class Sensor(_Spec, kw_only=True):
     """A ceiling depth camera looking straight down, rotated ``yaw_deg`` about the vertical."""
 
@@ -106,6 +119,8 @@ class Sensor(_Spec, kw_only=True):
     yaw_deg: float = 0.0
     fx: float | None = None
     fy: float | None = None
+    calibration: SensorCalibration | None = None
+    """Set by calibration: the pose above was measured, not planned."""
 
     @property
     def width(self) -> int:

@@ -19,6 +19,7 @@ from netrobot import __version__, codec
 from netrobot.messages import DepthFrame
 from netrobot.recording.channels import to_entry
 from netrobot.recording.writer import RecordingWriter
+from netrobot.shop.site import Site
 from netrobot.sim.behaviour import shop_day
 from netrobot.sim.samples import FrameEncoder, Keyed
 from netrobot.sim.scenario import Scenario
@@ -72,11 +73,14 @@ def simulate_to_mcap(
     keep_frames: bool = False,
     progress: bool = True,
     on_frame: Callable[[Frame], None] | None = None,
+    installed: Site | None = None,
 ) -> BatchResult:
-    """Simulate and record; tracks at ``rate_hz`` (default 10 Hz, 30 Hz with depth)."""
+    """Simulate and record; tracks at ``rate_hz`` (default 10 Hz, 30 Hz with depth); depth
+    rendered from ``installed``'s sensor poses when given (an installation error)."""
     rate_hz = rate_hz or (30.0 if depth else 10.0)
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
-    encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed)
+    encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed,
+                           installed=installed)
     sequencer = Sequencer()
     result = BatchResult([], interactions, 0.0, 0)
     metadata = {

@@ -24,6 +24,7 @@ from netrobot.messages import (
     Sample,
     TrueUtterance,
 )
+from netrobot.shop.site import Site
 from netrobot.sim.depth import DepthRenderer, PersonPose
 from netrobot.sim.scenario import Scenario
 from netrobot.sim.world import Frame, Utterance
@@ -55,15 +56,17 @@ class FrameEncoder:
     epoch_ns: int = DEFAULT_EPOCH_NS
     depth: bool = False
     seed: int = 0
+    installed: Site | None = None
+    """The site as truly installed (:mod:`netrobot.sim.installation`): depth is rendered
+    from its sensor poses; None renders from the scenario's site file."""
     _pending: list[Utterance] = field(default_factory=list)
     _renderers: list[DepthRenderer] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.depth:
-            self._renderers = [
-                DepthRenderer(self.scenario.site, sensor, seed=self.seed + i)
-                for i, sensor in enumerate(self.scenario.site.sensors)
-            ]
+            site = self.installed or self.scenario.site
+            self._renderers = [DepthRenderer(site, sensor, seed=self.seed + i)
+                               for i, sensor in enumerate(site.sensors)]
 
     def ns(self, t_s: float) -> int:
         return self.epoch_ns + round(t_s * 1e9)
