@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     result = calibrate(nominal, calibration_frames(truth, walk, args.seed,
                                                    np.random.default_rng(args.seed)),
-                       marks=MARKS, marks_until_ns=EPOCH_NS + round(8 * 1e9))
+                       marks=MARKS, marks_until_s=8.0)
     spent = time.perf_counter() - t0
     calibrated = result.site(nominal)
     out: dict[str, Any] = {"sensors": len(nominal.sensors), "people": args.people,

@@ -25,6 +25,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import gtsam
 import msgspec
@@ -312,15 +313,18 @@ class SiteCalibration:
 
 def calibrate(site: Site, frames: Iterable[tuple[str, int, NDArray[np.uint16]]], *,
               anchor: str | None = None, marks: Sequence[XY] = (),
-              marks_until_ns: int | None = None) -> SiteCalibration:
+              marks_until_s: float | None = None) -> SiteCalibration:
     """Calibrate ``site``'s sensors from depth frames ``(sensor id, stamp ns, uint16 mm)`` in
     time order, starting with the empty shop (what the detectors learn their background
-    from, and the floor is fitted to)."""
+    from, and the floor is fitted to); ``marks`` were stood on during the first
+    ``marks_until_s`` seconds (None: throughout)."""
     detectors = {s.id: PersonDetector(camera=CameraModel.from_sensor(s), sensor_id=s.id)
                  for s in site.sensors}
     floors: dict[str, FloorFit] = {}
     detections: list[Detection] = []
+    start_ns: int | None = None
     for sensor_id, stamp_ns, pixels in frames:
+        start_ns = stamp_ns if start_ns is None else start_ns
         detector = detectors.get(sensor_id)
         if detector is None:
             continue
@@ -331,6 +335,40 @@ def calibrate(site: Site, frames: Iterable[tuple[str, int, NDArray[np.uint16]]],
     missing = [s.id for s in site.sensors if s.id not in floors]
     if len(missing) == len(site.sensors):
         raise ConfigError("no sensor saw enough frames of the empty shop to learn its floor")
+    until = (None if marks_until_s is None or start_ns is None
+             else start_ns + round(marks_until_s * 1e9))
     fit = PoseCalibrator(site.sensors, anchor=anchor, marks=marks,
-                         marks_until_ns=marks_until_ns).fit(detections)
+                         marks_until_ns=until).fit(detections)
     return SiteCalibration(fit.poses_, floors, fit.landmarks_, fit.residuals_)
+
+
+def plot_residuals(result: SiteCalibration, path: str | Path) -> Path:
+    """Each sensor's residuals at the solution (cm, world frame), one panel per sensor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ids = list(result.residuals)
+    cols = min(4, len(ids))
+    rows = -(-len(ids) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False)
+    for ax, sid in zip(axes.ravel(), ids, strict=False):
+        res = result.residuals[sid] * 100
+        ax.scatter(res[:, 0], res[:, 1], s=4, alpha=0.5)
+        pose = result.poses[sid]
+        ax.set_title(f"{sid}: {pose.observations} obs, rms {pose.residual_rms_m * 100:.1f} cm",
+                     fontsize=8)
+        ax.set_xlim(-5, 5)
+        ax.set_ylim(-5, 5)
+        ax.set_aspect("equal")
+        ax.axhline(0, lw=0.5, color="grey")
+        ax.axvline(0, lw=0.5, color="grey")
+    for ax in axes.ravel()[len(ids):]:
+        ax.axis("off")
+    fig.suptitle("calibration residuals (cm, world x / y)")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
