@@ -320,3 +320,13 @@ def test_render_refuses_a_service_the_cli_does_not_have(tmp_path, service, messa
     assert result.exit_code != 0
     assert message in str(result.exception), result.exception
     assert not out.exists()  # nothing written for a topology that cannot run
+
+
+def test_a_realsense_sensor_pc_renders():
+    root = Path(__file__).resolve().parents[1]
+    topo = load_topology(root / "deploy" / "realsense-shop.yaml")
+    conf = render.router_config(topo)
+    rules = {r["id"]: r for r in conf["access_control"]["rules"]}
+    assert "netrobot/camera-shop/perception/depth/kinect-2" in rules["sensors-rs-put"]["key_exprs"]
+    assert ("netrobot/camera-shop/system/health/sensors-rs.camera-2"
+            in rules["sensors-rs-put"]["key_exprs"])

@@ -18,7 +18,7 @@ import zenoh
 from netrobot import keys
 from netrobot.errors import ConfigError
 from netrobot.messages import DepthFrame
-from netrobot.perception.drivers import DepthSource, DeviceFrame, DeviceLost, PlaybackEnded
+from netrobot.perception.drivers.source import DepthSource, DeviceFrame, DeviceLost, PlaybackEnded
 from netrobot.service import Service
 
 log = logging.getLogger(__name__)

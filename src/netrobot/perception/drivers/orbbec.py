@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from netrobot.errors import ConfigError
-from netrobot.perception.drivers import DeviceFrame, DeviceLost, Intrinsics, missing_sdk
+from netrobot.perception.drivers.source import DeviceFrame, DeviceLost, Intrinsics, missing_sdk
 
 INSTALL = "pip install pyorbbecsdk2"
 LOST_AFTER_TIMEOUTS = 3

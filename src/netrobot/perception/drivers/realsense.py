@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from netrobot.errors import ConfigError
-from netrobot.perception.drivers import (
+from netrobot.perception.drivers.source import (
     DeviceFrame,
     DeviceLost,
     Intrinsics,
