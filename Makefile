@@ -34,7 +34,7 @@ system-deps:
 
 # libfreenect's binding is not on Debian 12 as a package: built from PyPI against its headers.
 $(FREENECT_STAMP): $(STAMP) | system-deps
-	if [ -f /usr/include/libfreenect/libfreenect.h ]; then \
+	if [ -f /usr/include/libfreenect.h ] || [ -f /usr/include/libfreenect/libfreenect.h ]; then \
 		$(BIN)/python -m pip install --quiet 'freenect>=0.1' && touch $@ || \
 		echo "freenect binding did not build: the Kinect v1 (fakenect) test skips and says why"; fi
 
