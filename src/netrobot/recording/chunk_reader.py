@@ -18,13 +18,19 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import BinaryIO, NamedTuple, TypeVar
 
-import lz4.frame
 import numpy as np
-import zstandard
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Chunk, ChunkIndex
+from mcap.records import ChunkIndex
+
+from netrobot.recording.integrity import (
+    DamageError,
+    DamageHandler,
+    check_summary,
+    chunk_damage,
+    chunk_records,
+    parse_chunk,
+)
 
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -57,16 +63,6 @@ M = TypeVar("M", bound=RawMessage)
 _new_tuple = tuple.__new__  # builds a named tuple without its Python-level __new__
 
 
-def _decompress(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        return zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size
-        )
-    if chunk.compression == "lz4":
-        return lz4.frame.decompress(chunk.data)
-    return chunk.data
-
-
 def _chunk_messages(
     raw: bytes, channels: dict[int, ChannelInfo], keep: Callable[[int], bool]
 ) -> list[tuple[int, int, RawMessage]]:
@@ -74,13 +70,22 @@ def _chunk_messages(
     pos, end = 0, len(raw)
     view = memoryview(raw)
     while pos < end:
+        if pos + 9 > end:
+            raise ValueError(f"chunk records end inside a record header (chunk offset {pos})")
         opcode, length = _RECORD.unpack_from(raw, pos)
         body = pos + 9
+        if body + length > end:
+            raise ValueError(f"record runs past the end of its chunk (chunk offset {pos})")
         if opcode == Opcode.MESSAGE:
+            if length < 22:
+                raise ValueError(f"message record too short (chunk offset {pos})")
             cid, seq, log_ns, pub_ns = _MESSAGE.unpack_from(raw, body)
             if keep(cid):
+                channel = channels.get(cid)
+                if channel is None:
+                    raise ValueError(f"message on unknown channel {cid} (chunk offset {pos})")
                 data = bytes(view[body + 22 : body + length])
-                out.append((log_ns, pos, RawMessage(channels[cid], log_ns, pub_ns, seq, data)))
+                out.append((log_ns, pos, RawMessage(channel, log_ns, pub_ns, seq, data)))
         pos = body + length
     out.sort(key=lambda item: (item[0], item[1]))
     return out
@@ -104,33 +109,78 @@ class _LoadedChunk(NamedTuple):
     """Offsets of the kept messages in log-time order, or None: no message index to use."""
 
 
-def _message_positions(block: bytes, kept: set[int], lo: int, hi: int) -> list[int] | None:
-    """Offsets in log-time order (file order among equal times) of the kept messages with
-    ``lo <= log time < hi``, from a chunk's message index records; None if there are none."""
-    times, offsets = [], []
+class _BadIndex(ValueError):
+    """Message index records that do not agree with their chunk index or chunk."""
+
+
+def _index_entries(
+    block: bytes, index: ChunkIndex, kept: set[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(log times, offsets, channel ids) of the kept channels' message index entries.
+
+    The records' framing is checked against the chunk index (one record per channel, at the
+    offsets it gives, filling ``message_index_length``): message indexes lie outside the
+    chunk, so its CRC does not cover them. Raises :class:`_BadIndex`."""
+    expected = index.message_index_offsets
+    base = index.chunk_start_offset + index.chunk_length
+    times, offsets, cids = [], [], []
+    seen = 0
     pos = 0
-    while pos + _MESSAGE_INDEX.size <= len(block):
+    while pos < len(block):
+        if pos + _MESSAGE_INDEX.size > len(block):
+            raise _BadIndex("message index ends inside a record")
         opcode, length, channel_id, size = _MESSAGE_INDEX.unpack_from(block, pos)
-        if opcode != Opcode.MESSAGE_INDEX:
-            break
+        if (opcode != Opcode.MESSAGE_INDEX or length != 6 + size or size % 16
+                or pos + 9 + length > len(block) or expected.get(channel_id) != base + pos):
+            raise _BadIndex(f"message index record at chunk index offset {pos} is damaged")
+        seen += 1
         if channel_id in kept:
             entries = np.frombuffer(
                 block, dtype="<u8", count=size // 8, offset=pos + _MESSAGE_INDEX.size
             ).reshape(-1, 2)
             times.append(entries[:, 0])
             offsets.append(entries[:, 1])
+            cids.append(np.full(len(entries), channel_id, dtype=np.uint16))
         pos += 9 + length
-    if pos == 0:
-        return None
+    if seen != len(expected):
+        raise _BadIndex("message index records missing")
     if not times:
-        return []
-    time = np.concatenate(times)
-    offset = np.concatenate(offsets)
+        empty = np.zeros(0, dtype=np.uint64)
+        return empty, empty, np.zeros(0, dtype=np.uint16)
+    return np.concatenate(times), np.concatenate(offsets), np.concatenate(cids)
+
+
+def _check_entries(records: bytes, time: np.ndarray, offset: np.ndarray, cid: np.ndarray) -> None:
+    """Every entry points at a whole message record of its channel and log time."""
+    if not len(offset):
+        return
+    if int(offset.max()) + _MESSAGE_RECORD.size > len(records):
+        raise _BadIndex("message index points past the end of its chunk")
+    raw = np.frombuffer(records, dtype=np.uint8)
+    at = offset.astype(np.int64)[:, None]
+    fields = raw[at + np.arange(_MESSAGE_RECORD.size)]  # one row per entry: the record head
+    opcode = fields[:, 0]
+    length = np.ascontiguousarray(fields[:, 1:9]).view("<u8").ravel()
+    channel = np.ascontiguousarray(fields[:, 9:11]).view("<u2").ravel()
+    log_ns = np.ascontiguousarray(fields[:, 15:23]).view("<u8").ravel()
+    if not ((opcode == _MESSAGE_OPCODE).all() and (channel == cid).all()
+            and (log_ns == time).all() and (length >= 22).all()
+            and (offset + 9 + length <= len(records)).all()):
+        raise _BadIndex("message index entries do not match their chunk's messages")
+
+
+def _message_positions(
+    time: np.ndarray, offset: np.ndarray, lo: int, hi: int
+) -> list[int]:
+    """Offsets in log-time order (file order among equal times) of the entries with
+    ``lo <= log time < hi``."""
     inside = (time >= lo) & (time < hi)
     if not inside.all():
         time, offset = time[inside], offset[inside]
     by_offset = np.argsort(offset, kind="stable")
     time, offset = time[by_offset], offset[by_offset]
+    if len(offset) > 1 and not (offset[1:] > offset[:-1]).all():
+        raise _BadIndex("two message index entries point at one message")
     if len(time) > 1 and not (time[1:] >= time[:-1]).all():  # rare: out of order in file
         offset = offset[np.argsort(time, kind="stable")]
     return offset.tolist()
@@ -139,14 +189,38 @@ def _message_positions(block: bytes, kept: set[int], lo: int, hi: int) -> list[i
 def _load_chunk(
     stream: BinaryIO, index: ChunkIndex, kept: set[int], lo: int, hi: int
 ) -> _LoadedChunk:
-    """Read and decompress one chunk and order it from its message index (loader thread)."""
-    stream.seek(index.chunk_start_offset + 9)
-    chunk = Chunk.read(ReadDataStream(stream))
+    """Read, check and decompress one chunk and order it from its message index (loader
+    thread). A chunk whose record disagrees with its index, whose data does not decompress
+    to its size or whose CRC does not match raises :class:`DamageError`; a damaged message
+    index only costs the chunk a whole parse."""
+    stream.seek(index.chunk_start_offset)
+    record = stream.read(index.chunk_length)
+    if len(record) != index.chunk_length:
+        raise chunk_damage(index, "the file ends inside the chunk")
+    opcode, length = _RECORD.unpack_from(record, 0)
+    if opcode != Opcode.CHUNK or length != index.chunk_length - 9:
+        raise chunk_damage(index, "no chunk record where the chunk index says")
+    try:
+        chunk = parse_chunk(memoryview(record)[9:])
+        if (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size,
+                chunk.compression, len(chunk.data)) != (
+                index.message_start_time, index.message_end_time, index.uncompressed_size,
+                index.compression, index.compressed_size):
+            raise ValueError("chunk record does not match its chunk index")
+        records = chunk_records(chunk)
+    except ValueError as exc:
+        raise chunk_damage(index, str(exc)) from None
     positions = None
     if index.message_index_offsets and index.message_index_length:
         stream.seek(index.chunk_start_offset + index.chunk_length)
-        positions = _message_positions(stream.read(index.message_index_length), kept, lo, hi)
-    return _LoadedChunk(_decompress(chunk), positions)
+        block = stream.read(index.message_index_length)
+        try:
+            time, offset, cid = _index_entries(block, index, kept)
+            _check_entries(records, time, offset, cid)
+            positions = _message_positions(time, offset, lo, hi)
+        except _BadIndex:
+            positions = None  # the chunk's own records are checked: parse them instead
+    return _LoadedChunk(records, positions)
 
 
 def _indexed_messages(
@@ -173,13 +247,20 @@ def iter_messages(
     keep_topic: Callable[[str], bool] = lambda _: True,
     message_type: type[M] = RawMessage,  # type: ignore[assignment]
     read_ahead_bytes: int = READ_AHEAD_BYTES,
+    on_damage: DamageHandler | None = None,
 ) -> Iterator[M]:
     """Messages with ``start_ns <= log time < end_ns`` on kept topics, in log-time order.
 
     ``message_type`` (``RawMessage`` or a subclass with the same fields) is built for each.
-    The stream belongs to this iterator until it is exhausted or closed.
+    The stream belongs to this iterator until it is exhausted or closed. Damaged bytes
+    (:mod:`netrobot.recording.integrity`) raise :class:`DamageError`; with ``on_damage``, a
+    damaged chunk is handed to it and skipped instead (a damaged summary always raises: then
+    no index can be believed, and ``netrobot recover`` is the way to read the file).
     """
-    reader = make_reader(stream)
+    start = stream.tell()
+    check_summary(stream)
+    stream.seek(start)
+    reader = make_reader(stream, validate_crcs=True)
     summary = reader.get_summary()
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
@@ -220,7 +301,13 @@ def iter_messages(
                 submitted += 1
             size, future = pending.popleft()
             ahead_bytes -= size
-            loaded = future.result()
+            try:
+                loaded = future.result()
+            except DamageError as damaged:
+                if on_damage is None:
+                    raise
+                on_damage(damaged.damage)
+                continue
             if loaded.positions is not None:
                 yield from _indexed_messages(loaded, channels, message_type)
                 continue

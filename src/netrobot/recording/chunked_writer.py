@@ -58,6 +58,25 @@ def default_compress_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
 
 
+class _Checksummed:
+    """A stream that keeps the CRC-32 of what is written through it: MCAP's data-section
+    CRC (every byte before the Data End record, the magic included)."""
+
+    def __init__(self, stream: BinaryIO) -> None:
+        self.stream = stream
+        self.crc = 0
+
+    def write(self, data: bytes) -> int:
+        self.crc = zlib.crc32(data, self.crc)
+        return self.stream.write(data)
+
+    def tell(self) -> int:
+        return self.stream.tell()
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
 class ChunkedWriter:
     """Write an indexed, chunked MCAP file: start, register, add, flush, finish."""
 
@@ -76,7 +95,7 @@ class ChunkedWriter:
         """``compress_workers`` (default: one per core) and ``max_pending_chunks`` (default:
         two per worker, plus one) apply with ``background``; a caller that closes a chunk
         while that many are pending waits (a slow disk slows the caller, not memory)."""
-        self._stream = stream
+        self._stream = _Checksummed(stream)
         self._chunk_size = chunk_size
         self._compression = compression
         self._zstd_levels = (zstd_level, fast_zstd_level)
@@ -310,10 +329,15 @@ class ChunkedWriter:
         self._drain()
         self._stream.flush()
 
+    def _write_data_end(self) -> None:
+        builder = RecordBuilder()
+        DataEnd(data_section_crc=self._stream.crc).write(builder)
+        self._stream.write(builder.end())
+
     def finish(self) -> None:
         """Last chunk, summary (schemas, channels, statistics, indexes), footer, magic."""
         self._finish_chunk()
-        self._write_record(DataEnd(data_section_crc=0))
+        self._emit(self._write_data_end)
         self._drain()
         if self._worker is not None and self._pool is not None:
             self._worker.shutdown()
