@@ -16,9 +16,10 @@ from typing import Any
 
 import click
 
-from netrobot.cli.options import site_option
+from netrobot.cli.options import site_option, skip_damaged_option
 from netrobot.cli.paths import MODEL_OUTPUT, OUTPUT_DIR, OUTPUT_FILE_OR_STDOUT
 from netrobot.keys import DEFAULT_SITE
+from netrobot.recording.reader import DamageLog
 
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
 EVALUATED = {  # report name -> predictor factory name
@@ -42,10 +43,12 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None):
+def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None,
+          damage: DamageLog | None = None):
     from netrobot.learning.model import InputError, read_inputs
 
-    data = read_inputs(inputs, site, stops=stops, progress=progress)  # InputError: one line
+    data = read_inputs(inputs, site, stops=stops, progress=progress,  # InputError: one line
+                       on_damage=damage)
     if not data.rows:
         raise InputError(f"no action pairs in {', '.join(inputs)}")
     return data
@@ -151,8 +154,9 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
                    "metrics are then CV metrics instead of training-set ones.")
 @click.option("--name", help="Model name in the manifest (default: the directory name).")
 @_progress
+@skip_damaged_option
 def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, folds: int,
-          name: str | None, progress: bool) -> None:
+          name: str | None, progress: bool, damage: DamageLog | None) -> None:
     """Train a shopkeeper model from recordings (.mcap, directories) and/or dataset CSVs.
 
     Writes a versioned model directory: manifest.json (inputs with SHA-256, parameters,
@@ -164,7 +168,7 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
     if folds < 0 or folds == 1:
         raise click.UsageError("--folds must be 0 (no cross-validation) or at least 2")
     t0 = time.perf_counter()
-    data = _read(inputs, site, progress)
+    data = _read(inputs, site, progress, damage=damage)
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
                             site=data.site.name if data.site is not None else None,
@@ -201,8 +205,9 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
 @click.option("-o", "--output", type=OUTPUT_DIR,
               help="Report directory: metrics.json and a formation confusion PNG per model.")
 @_progress
+@skip_damaged_option
 def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], site: str,
-             output: Path | None, progress: bool) -> None:
+             output: Path | None, progress: bool, damage: DamageLog | None) -> None:
     """Cross-validate predictors by trial; metrics JSON on stdout.
 
     Per model: spatial_accuracy (formation, target and location right), speech_similarity
@@ -213,7 +218,7 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
 
     if folds < 2:
         raise click.UsageError("--folds must be at least 2")
-    data = _read(inputs, site, progress)
+    data = _read(inputs, site, progress, damage=damage)
     names = list(predictors) or list(EVALUATED)
     results = _cv(data.rows, names, folds, progress)
     report = _clean({

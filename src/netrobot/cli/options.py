@@ -15,6 +15,7 @@ from rich.console import Console
 
 from netrobot.bus.session import SessionSettings
 from netrobot.keys import DEFAULT_SITE
+from netrobot.recording.reader import DamageLog
 from netrobot.shop.site import load_site, site_name
 
 SITE_HELP = ("The site: a shipped site's name or a site file (YAML); its name is the second "
@@ -153,3 +154,26 @@ def stop_event() -> threading.Event:
 def console() -> Console:
     """A rich console that does not squeeze tables to 80 columns when piped."""
     return Console() if sys.stdout.isatty() else Console(width=200)
+
+
+def _damage_log(ctx: click.Context, _param: click.Parameter, skip: bool) -> DamageLog | None:
+    if not skip:
+        return None
+    log = DamageLog(warn=lambda line: click.echo(line, err=True))
+
+    def total() -> None:
+        line = log.summary()
+        if line:
+            click.echo(line, err=True)
+
+    ctx.call_on_close(total)
+    return log
+
+
+skip_damaged_option = click.option(
+    "--skip-damaged", "damage", is_flag=True, callback=_damage_log, expose_value=True,
+    help="Skip damaged chunks of recordings, each named on stderr with the messages and "
+         "time range it held, instead of stopping at the first one.",
+)
+"""``--skip-damaged``: the command gets ``damage``, a DamageLog for readers' ``on_damage``
+(None without the flag: damage stops the command with one line)."""

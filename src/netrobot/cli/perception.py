@@ -9,10 +9,17 @@ import msgspec
 
 from netrobot import keys
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import service_options, session_options, stop_event
+from netrobot.cli.options import (
+    service_options,
+    session_options,
+    skip_damaged_option,
+    stop_event,
+)
 from netrobot.cli.paths import OUTPUT_FILE
+from netrobot.errors import SampleError
 from netrobot.messages import PersonTrack
 from netrobot.perception.drivers import DRIVERS
+from netrobot.recording.reader import DamageLog
 from netrobot.shop.site import Site
 
 
@@ -89,7 +96,9 @@ def kinect(driver: str, sensor_id: str, index: int, serial: str | None, playback
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=OUTPUT_FILE, help="The CSV to write.")
 @click.option("--truth", is_flag=True, help="Export simulator ground truth instead of tracks.")
-def export_atc(files: tuple[Path, ...], output: Path, truth: bool) -> None:
+@skip_damaged_option
+def export_atc(files: tuple[Path, ...], output: Path, truth: bool,
+               damage: DamageLog | None) -> None:
     """Person tracks of recordings as ATC pedestrian-dataset CSV (time ms, id, x/y/z mm, ...)."""
     from netrobot.perception.atc import write_atc_csv
     from netrobot.perception.types import TrackEstimate
@@ -99,8 +108,11 @@ def export_atc(files: tuple[Path, ...], output: Path, truth: bool) -> None:
     decoder = msgspec.json.Decoder(PersonTrack)
     rows = []
     for msg in read_messages(files, topics=[f"{keys.ROOT}/*/{kind}/track/*"],
-                             include_invalid=False):
-        t = decoder.decode(msg.data)
+                             include_invalid=False, on_damage=damage):
+        try:
+            t = decoder.decode(msg.data)
+        except msgspec.DecodeError as exc:
+            raise SampleError("schema", f"not a PersonTrack ({exc})", key=msg.topic) from exc
         rows.append(TrackEstimate(t.track_id, t.stamp_ns, t.x, t.y, t.vx, t.vy, t.height_m,
                                   t.state, t.facing_angle_rad))
     write_atc_csv(rows, output)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import datetime as dt
 import sys
 from pathlib import Path
 
@@ -14,13 +13,14 @@ from rich.table import Table
 
 from netrobot import codec
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import console, session_options, stop_event
+from netrobot.cli.options import console, session_options, skip_damaged_option, stop_event
 from netrobot.cli.paths import OUTPUT_FILE, RECORDING_OUTPUT
 from netrobot.errors import RecordingError, SampleError
 from netrobot.recording.channels import META_ROS2_GID
+from netrobot.recording.integrity import utc_text
 from netrobot.recording.merge import DEFAULT_WINDOW_S, merge_files, sequence_gaps
 from netrobot.recording.player import Player, PlayOptions
-from netrobot.recording.reader import RecordedMessage, read_messages
+from netrobot.recording.reader import DamageLog, RecordedMessage, read_messages
 from netrobot.recording.recorder import LinkGap, Recorder, RecorderConfig, read_link_gaps
 from netrobot.recording.recover import recover as recover_file
 from netrobot.recording.summary import summarize
@@ -114,10 +114,11 @@ def record(
     )
 
 
-def _seconds_to_ns(files: tuple[Path, ...], start: float | None, end: float | None):
+def _seconds_to_ns(files: tuple[Path, ...], start: float | None, end: float | None,
+                   damage: DamageLog | None = None):
     if start is None and end is None:
         return None, None
-    first = next(iter(read_messages(files)), None)
+    first = next(iter(read_messages(files, on_damage=damage)), None)
     origin = first.log_ns if first else 0
     to_ns = lambda s: None if s is None else origin + int(s * 1e9)  # noqa: E731
     return to_ns(start), to_ns(end)
@@ -137,6 +138,7 @@ def _seconds_to_ns(files: tuple[Path, ...], start: float | None, end: float | No
 @click.option("--end", type=float, help="Stop this many seconds into the recording.")
 @click.option("--loop", is_flag=True, help="Start again at the end, until interrupted.")
 @click.option("--include-invalid", is_flag=True, help="Also replay samples recorded as invalid.")
+@skip_damaged_option
 @session_options()
 def play(
     files: tuple[Path, ...],
@@ -146,13 +148,14 @@ def play(
     end: float | None,
     loop: bool,
     include_invalid: bool,
+    damage: DamageLog | None,
     settings: SessionSettings,
 ) -> None:
     """Publish recorded samples back with their original keys, encodings and timing.
 
     Several files are merged by time.
     """
-    start_ns, end_ns = _seconds_to_ns(files, start, end)
+    start_ns, end_ns = _seconds_to_ns(files, start, end, damage)
     options = PlayOptions(
         rate=rate,
         topics=topics,
@@ -160,6 +163,7 @@ def play(
         end_ns=end_ns,
         loop=loop,
         include_invalid=include_invalid,
+        on_damage=damage,
     )
     stop = stop_event()
     with open_session(settings) as session:
@@ -174,16 +178,17 @@ def play(
 @click.command()
 @files_argument
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def info(files: tuple[Path, ...], as_json: bool) -> None:
+@skip_damaged_option
+def info(files: tuple[Path, ...], as_json: bool, damage: DamageLog | None) -> None:
     """Channels, counts, duration, rates, drops and gaps of recordings.
 
     Three kinds of gap: ``gaps`` (intervals much longer than a channel's usual one),
     ``seq missing`` (sequence numbers a publisher sent that are not in the file) and link
     gaps (times the recorder had no link to the bus and may have missed anything).
     """
-    summary = summarize(list(files))
-    link = read_link_gaps(files)
-    seqs = sequence_gaps(read_messages(files))
+    summary = summarize(list(files), on_damage=damage)
+    link = read_link_gaps(files, on_damage=damage)
+    seqs = sequence_gaps(read_messages(files, on_damage=damage))
     data = summary.as_dict()
     for ch in data["channels"]:
         gaps = seqs.get(ch["topic"]) if ch["invalid"] is None else None
@@ -223,15 +228,11 @@ def info(files: tuple[Path, ...], as_json: bool) -> None:
         out.print(f"  {_describe_gap(gap)}", markup=False)
 
 
-def _utc(ns: int) -> str:
-    return dt.datetime.fromtimestamp(ns / 1e9, dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")[:-4]
-
-
 def _describe_gap(gap: LinkGap) -> str:
     length = "to the end" if gap.duration_s is None else f"{gap.duration_s:.2f} s"
     ended = f", {gap.ended_by}" if gap.ended_by else ""
     remote = f" ({gap.remote})" if gap.remote else ""
-    return f"{gap.recorder}: {_utc(gap.since_ns)} for {length}: {gap.reason}{remote}{ended}"
+    return f"{gap.recorder}: {utc_text(gap.since_ns)} for {length}: {gap.reason}{remote}{ended}"
 
 
 def message_to_json(msg: RecordedMessage) -> dict:
@@ -268,10 +269,12 @@ def message_to_json(msg: RecordedMessage) -> dict:
 @files_argument
 @topics_option
 @click.option("-n", "--limit", type=int, help="Print at most this many samples.")
-def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None) -> None:
+@skip_damaged_option
+def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None,
+        damage: DamageLog | None) -> None:
     """Decoded samples as JSON lines, merged by time."""
     out = sys.stdout
-    for i, msg in enumerate(read_messages(files, topics=topics)):
+    for i, msg in enumerate(read_messages(files, topics=topics, on_damage=damage)):
         if limit is not None and i >= limit:
             break
         out.write(orjson.dumps(message_to_json(msg)).decode() + "\n")
@@ -312,7 +315,9 @@ def recover(src: Path, output: Path) -> None:
     help="Look for copies of a sample within this many seconds of log time.",
 )
 @click.option("--progress/--no-progress", default=None, help="Progress bar (default: on a tty).")
-def merge(files: tuple[Path, ...], output: Path, window_s: float, progress: bool | None) -> None:
+@skip_damaged_option
+def merge(files: tuple[Path, ...], output: Path, window_s: float, progress: bool | None,
+          damage: DamageLog | None) -> None:
     """Merge recordings of one bus by several recorders into one, each sample once.
 
     Interleaves by log time; a sample recorded by two recorders (same key, publisher,
@@ -320,7 +325,7 @@ def merge(files: tuple[Path, ...], output: Path, window_s: float, progress: bool
     every input's metadata: drop reports and link gaps.
     """
     show = sys.stderr.isatty() if progress is None else progress
-    report = merge_files(files, output, window_s=window_s, progress=show)
+    report = merge_files(files, output, window_s=window_s, progress=show, on_damage=damage)
     stats = report.stats
     click.echo(
         f"merged {len(report.inputs)} recordings into {output}: {stats.written} messages on "

@@ -63,7 +63,7 @@ from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
 from netrobot.messages import AsrUtterance, PersonTrack, SpeakerAssociation
-from netrobot.recording.reader import read_messages
+from netrobot.recording.reader import FileDamageHandler, read_messages
 from netrobot.shop.site import Site, load_site
 
 ROLES = ("customer", "shopkeeper")
@@ -152,10 +152,11 @@ class Trial:
 
 # -- reading ---------------------------------------------------------------------------------
 def read_episode(
-    paths: Iterable[str | Path], *, use_truth_tracks: bool = True, progress: bool = False
+    paths: Iterable[str | Path], *, use_truth_tracks: bool = True, progress: bool = False,
+    on_damage: FileDamageHandler | None = None,
 ) -> Episode:
     """Tracks, speaker associations and utterances of one or more recordings, in recorded
-    order (the only I/O here)."""
+    order (the only I/O here); ``on_damage``: skip damaged chunks and report them to it."""
     paths = [Path(p) for p in paths]
     track_kind = "truth/track" if use_truth_tracks else "perception/track"
     topics = [f"{ROOT}/*/{track_kind}/*", f"{ROOT}/*/speech/utterance/*",
@@ -164,7 +165,7 @@ def read_episode(
     utterances: list[AsrUtterance] = []
     samples: list[Observed] = []
     t0: int | None = None
-    messages = read_messages(paths, topics=topics, include_invalid=False)
+    messages = read_messages(paths, topics=topics, include_invalid=False, on_damage=on_damage)
     for msg in tqdm(messages, disable=not progress, unit="msg", desc="reading"):
         sample = codec.decode_json(msg.data, msg.schema_name, key=msg.topic)
         if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation):

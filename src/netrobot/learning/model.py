@@ -62,6 +62,7 @@ from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.stops import StopLocations
 from netrobot.learning.utterances import UNASSIGNED, UtteranceClusterer
+from netrobot.recording.reader import FileDamageHandler
 from netrobot.shop.site import Site, load_site
 
 PredictorKind = Literal["improved", "faithful", "majority"]
@@ -431,12 +432,15 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 
 
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
-                stops: StopLocations | None = None, progress: bool = False) -> TrainingData:
+                stops: StopLocations | None = None, progress: bool = False,
+                on_damage: FileDamageHandler | None = None) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
     ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
-    ``site`` (a site, a shipped site's name or a site file) names the stop locations."""
+    ``site`` (a site, a shipped site's name or a site file) names the stop locations;
+    ``on_damage``: skip damaged chunks of recordings and report them to it (else they
+    raise)."""
     from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
@@ -451,7 +455,7 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
         shop = site if isinstance(site, Site) else load_site(site)
         for g, (kind, fs) in enumerate(groups):
             if kind == "mcap":
-                episode = read_episode(fs, progress=progress)
+                episode = read_episode(fs, progress=progress, on_damage=on_damage)
                 segment_tracks(episode)
                 for role, xy in stop_positions_of(episode).items():
                     positions.setdefault(role, []).append(xy)

@@ -19,6 +19,7 @@ complete. :func:`sequence_gaps` counts what is still missing per publisher.
 from __future__ import annotations
 
 import collections
+import functools
 import hashlib
 import heapq
 import os
@@ -40,7 +41,13 @@ from netrobot.files import mcap_state, recording_problem
 from netrobot.recording.channels import META_INVALID, META_SOURCE, ChannelSpec, Entry
 from netrobot.recording.chunk_reader import ChannelInfo, iter_messages
 from netrobot.recording.chunked_writer import ChunkedWriter
-from netrobot.recording.reader import RecordedMessage
+from netrobot.recording.integrity import DamageError
+from netrobot.recording.reader import (
+    FileDamageHandler,
+    RecordedMessage,
+    damage_problem,
+    read_metadata,
+)
 from netrobot.recording.writer import META_NAME, PROFILE
 
 MERGE_META = "netrobot.merge"
@@ -226,25 +233,31 @@ def _spec_for(info: ChannelInfo, specs: dict[tuple, ChannelSpec]) -> ChannelSpec
     return spec
 
 
-def read_entries(path: str | Path) -> Iterator[Logged]:
-    """A file's messages in log-time order, with channels and schemas as the file has them."""
+def read_entries(path: str | Path, on_damage: FileDamageHandler | None = None) -> Iterator[Logged]:
+    """A file's messages in log-time order, with channels and schemas as the file has them.
+
+    ``on_damage``: skip damaged chunks and report them to it (else they raise)."""
     path = Path(path)
     specs = _channel_specs(path)
     cache: dict[int, ChannelSpec] = {}  # the reader keeps one ChannelInfo per channel alive
+    handler = None if on_damage is None else functools.partial(on_damage, path)
     try:
         with open(path, "rb") as stream:
-            for raw in iter_messages(stream):
+            for raw in iter_messages(stream, on_damage=handler):
                 spec = cache.get(id(raw.channel))
                 if spec is None:
                     spec = cache[id(raw.channel)] = _spec_for(raw.channel, specs)
                 yield Logged(raw.log_ns, Entry(spec, raw.publish_ns, raw.sequence, raw.data))
+    except DamageError as exc:
+        raise damage_problem(path, exc.damage) from exc
     except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
         raise recording_problem(path, exc) from exc
 
 
-def _input_metadata(path: Path) -> list[tuple[str, dict[str, str]]]:
-    with open(path, "rb") as f:
-        records = [(m.name, dict(m.metadata)) for m in make_reader(f).iter_metadata()]
+def _input_metadata(
+    path: Path, on_damage: FileDamageHandler | None
+) -> list[tuple[str, dict[str, str]]]:
+    records = read_metadata(path, on_damage)
     out = []
     for name, data in records:
         if name == META_NAME:
@@ -283,8 +296,12 @@ def merge_files(
     *,
     window_s: float = DEFAULT_WINDOW_S,
     progress: Callable[[int], None] | bool = False,
+    on_damage: FileDamageHandler | None = None,
 ) -> MergeReport:
     """Merge recordings into ``output`` (never overwritten; written whole or not at all).
+
+    A damaged input raises :class:`RecordingError`; with ``on_damage``, its damaged chunks
+    are skipped and reported to it instead.
 
     ``progress``: True for a tqdm bar on stderr, or a callable given the count of messages
     read since its last call.
@@ -317,7 +334,7 @@ def merge_files(
         with os.fdopen(fd, "wb") as stream:
             writer = ChunkedWriter(stream, compression="zstd", background=True)
             writer.start(profile=PROFILE, library=f"netrobot {__version__} merge")
-            copied = [_input_metadata(p) for p in paths]
+            copied = [_input_metadata(p, on_damage) for p in paths]
             sites = sorted({d.get("site", "") for rs in copied for n, d in rs if n == INPUT_META})
             writer.add_metadata(META_NAME, {
                 "site": ",".join(s for s in sites if s),
@@ -332,7 +349,7 @@ def merge_files(
             out = _Output(writer)
             stats, ticked = report.stats, 0
             for item in merge_entries(
-                (read_entries(p) for p in paths), window_s=window_s, stats=stats
+                (read_entries(p, on_damage) for p in paths), window_s=window_s, stats=stats
             ):
                 entry = item.entry
                 writer.add_message(out.channel_id(entry.channel), item.log_ns, entry.data,

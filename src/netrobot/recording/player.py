@@ -18,7 +18,12 @@ from mcap.reader import make_reader
 
 from netrobot.recording.channels import META_INVALID, is_verbatim, wire_encoding
 from netrobot.recording.chunk_reader import ChannelInfo
-from netrobot.recording.reader import RecordedMessage, read_messages, topic_filter
+from netrobot.recording.reader import (
+    FileDamageHandler,
+    RecordedMessage,
+    read_messages,
+    topic_filter,
+)
 
 
 class Pacer:
@@ -65,6 +70,8 @@ class PlayOptions:
     end_ns: int | None = None
     loop: bool = False
     include_invalid: bool = False
+    on_damage: FileDamageHandler | None = None
+    """Skip damaged chunks and report them to it (None: a damaged chunk stops the replay)."""
 
 
 class _Route(NamedTuple):
@@ -120,7 +127,8 @@ class Player:
     def messages(self) -> Iterable[RecordedMessage]:
         o = self.options
         return read_messages(
-            self.paths, topics=o.topics, start_ns=o.start_ns, end_ns=o.end_ns, include_invalid=True
+            self.paths, topics=o.topics, start_ns=o.start_ns, end_ns=o.end_ns,
+            include_invalid=True, on_damage=o.on_damage,
         )
 
     def _route(self, channel: ChannelInfo) -> _Route:

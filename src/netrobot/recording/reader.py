@@ -5,16 +5,23 @@ from __future__ import annotations
 import functools
 import heapq
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 from netrobot import codec
-from netrobot.files import recording_problem
+from netrobot.errors import RecordingError
+from netrobot.files import recording_problem, recover_hint
 from netrobot.recording.channels import META_INVALID, to_wire
 from netrobot.recording.chunk_reader import RawMessage, iter_messages
+from netrobot.recording.integrity import Damage, DamageError, check_data_section, utc_text
+
+FileDamageHandler = Callable[[Path, Damage], None]
+"""Told of each damaged part a reader skips, with the file it is in."""
 
 
 class RecordedMessage(RawMessage):
@@ -73,9 +80,54 @@ def topic_filter(key_exprs: Iterable[str] | None):
     return lambda topic: any(_matches(e, topic) for e in exprs)
 
 
+def damage_problem(path: str | Path, damage: Damage) -> RecordingError:
+    """A damaged part of ``path`` as one line, saying what can still be done."""
+    if damage.part == "chunk":
+        advice = f"--skip-damaged reads the rest, or {recover_hint(path)}"
+    else:
+        advice = recover_hint(path)
+    return RecordingError(f"{path}: {damage.describe()}; {advice}")
+
+
+@dataclass
+class DamageLog:
+    """What readers skipped (``--skip-damaged``): one warning per damaged part as it is met,
+    however many readers meet it, and the total lost."""
+
+    warn: Callable[[str], None] | None = None
+    skipped: dict[tuple[Path, int, str], Damage] = field(default_factory=dict)
+
+    def __call__(self, path: Path, damage: Damage) -> None:
+        ident = (Path(path), damage.offset, damage.part)
+        if ident in self.skipped:
+            return
+        self.skipped[ident] = damage
+        if self.warn is not None:
+            self.warn(f"warning: {path}: skipped {damage.describe()}")
+
+    @property
+    def messages_lost(self) -> int:
+        """Messages in the skipped parts (those whose count is known)."""
+        return sum(d.messages or 0 for d in self.skipped.values())
+
+    def summary(self) -> str | None:
+        """One line: what was skipped and lost; None when nothing was."""
+        if not self.skipped:
+            return None
+        chunks = sum(d.part == "chunk" for d in self.skipped.values())
+        times = [(d.start_ns, d.end_ns) for d in self.skipped.values()
+                 if d.start_ns is not None and d.end_ns is not None]
+        ranges = ", ".join(f"{utc_text(a)} to {utc_text(b)}" for a, b in sorted(times))
+        return (f"warning: skipped {chunks} damaged chunks and "
+                f"{len(self.skipped) - chunks} other damaged parts: {self.messages_lost} "
+                f"messages lost" + (f" (log time {ranges})" if ranges else ""))
+
+
 def _iter_file(
-    path: Path, start_ns: int | None, end_ns: int | None, keep_topic
+    path: Path, start_ns: int | None, end_ns: int | None, keep_topic,
+    on_damage: FileDamageHandler | None = None,
 ) -> Iterator[RecordedMessage]:
+    handler = None if on_damage is None else functools.partial(on_damage, path)
     try:
         with open(path, "rb") as stream:
             yield from iter_messages(
@@ -84,8 +136,35 @@ def _iter_file(
                 end_ns=end_ns,
                 keep_topic=keep_topic,
                 message_type=RecordedMessage,
+                on_damage=handler,
             )
+    except DamageError as exc:
+        raise damage_problem(path, exc.damage) from exc
     except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
+        raise recording_problem(path, exc) from exc
+
+
+def read_metadata(
+    path: str | Path, on_damage: FileDamageHandler | None = None
+) -> list[tuple[str, dict[str, str]]]:
+    """A file's metadata records ``(name, values)``, once its summary and data-section CRCs
+    check (metadata records lie between chunks, where only the data-section CRC guards
+    them). With ``on_damage``, a data section that does not check is reported to it and
+    the records are read anyway; a damaged summary always raises."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            try:
+                check_data_section(f)
+            except DamageError as exc:
+                if on_damage is None or exc.damage.part == "summary":
+                    raise
+                on_damage(path, exc.damage)
+            f.seek(0)
+            return [(m.name, dict(m.metadata)) for m in make_reader(f).iter_metadata()]
+    except DamageError as exc:
+        raise damage_problem(path, exc.damage) from exc
+    except Exception as exc:  # mcap raises several unrelated types on damaged files
         raise recording_problem(path, exc) from exc
 
 
@@ -96,10 +175,14 @@ def read_messages(
     start_ns: int | None = None,
     end_ns: int | None = None,
     include_invalid: bool = True,
+    on_damage: FileDamageHandler | None = None,
 ) -> Iterator[RecordedMessage]:
-    """Messages of every file merged by log time, filtered by key expressions and time."""
+    """Messages of every file merged by log time, filtered by key expressions and time.
+
+    A damaged part of a file raises :class:`RecordingError` naming it; with ``on_damage``
+    (a :class:`DamageLog`, say) damaged chunks are skipped and reported to it instead."""
     keep = topic_filter(topics)
-    streams = [_iter_file(Path(p), start_ns, end_ns, keep) for p in paths]
+    streams = [_iter_file(Path(p), start_ns, end_ns, keep, on_damage) for p in paths]
     if not streams:
         return
     merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: m.log_ns)

@@ -37,14 +37,14 @@ from pathlib import Path
 
 import orjson
 import zenoh
-from mcap.reader import make_reader
 
 from netrobot import keys
 from netrobot.bus.link import LinkChange, LinkWatcher
 from netrobot.bus.pubsub import RawSample, to_raw
 from netrobot.clock import ServiceClock
-from netrobot.files import os_reason, recording_problem
+from netrobot.files import os_reason
 from netrobot.recording.channels import Entry, invalid_entry, to_entry
+from netrobot.recording.reader import FileDamageHandler, read_metadata
 from netrobot.recording.writer import RecordingWriter, RotationPolicy
 from netrobot.service import Service
 
@@ -109,15 +109,13 @@ def link_gaps(records: Iterable[tuple[str, dict[str, str]]]) -> list[LinkGap]:
     return sorted(found.values(), key=lambda g: (g.since_ns, g.recorder))
 
 
-def read_link_gaps(paths: Iterable[str | Path]) -> list[LinkGap]:
+def read_link_gaps(
+    paths: Iterable[str | Path], on_damage: FileDamageHandler | None = None
+) -> list[LinkGap]:
     """The link gaps recorded in these files (rotated files of one recording, or several)."""
     records: list[tuple[str, dict[str, str]]] = []
     for path in paths:
-        try:
-            with open(path, "rb") as f:
-                records += [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
-        except Exception as exc:  # mcap raises several unrelated types on damaged files
-            raise recording_problem(path, exc) from exc
+        records += read_metadata(path, on_damage)
     return link_gaps(records)
 
 

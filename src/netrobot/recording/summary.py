@@ -6,10 +6,7 @@ import itertools
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from mcap.reader import make_reader
-
-from netrobot.files import recording_problem
-from netrobot.recording.reader import read_messages
+from netrobot.recording.reader import FileDamageHandler, read_messages, read_metadata
 from netrobot.recording.recorder import DROPS_META, TOTALS_META
 
 GAP_FACTOR = 10.0
@@ -47,14 +44,6 @@ class RecordingSummary:
         return asdict(self)
 
 
-def _metadata(path: Path) -> list[tuple[str, dict[str, str]]]:
-    try:
-        with open(path, "rb") as f:
-            return [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
-    except Exception as exc:  # mcap raises several unrelated types on damaged files
-        raise recording_problem(path, exc) from exc
-
-
 def _gaps(times: list[int]) -> tuple[int, float]:
     """Intervals longer than max(1 s, 10x the median interval): count and longest (s)."""
     if len(times) < 3:
@@ -65,11 +54,14 @@ def _gaps(times: list[int]) -> tuple[int, float]:
     return len(long), (max(long) / 1e9 if long else 0.0)
 
 
-def summarize(paths: list[str | Path]) -> RecordingSummary:
+def summarize(
+    paths: list[str | Path], on_damage: FileDamageHandler | None = None
+) -> RecordingSummary:
+    """``on_damage``: skip damaged chunks and report them to it (else they raise)."""
     summary = RecordingSummary(files=[str(p) for p in paths])
     times: dict[tuple[str, str], list[int]] = {}
     channels: dict[tuple[str, str], ChannelSummary] = {}
-    for msg in read_messages(paths):
+    for msg in read_messages(paths, on_damage=on_damage):
         ident = (msg.topic, msg.invalid_reason or "")
         ch = channels.get(ident)
         if ch is None:
@@ -98,7 +90,7 @@ def summarize(paths: list[str | Path]) -> RecordingSummary:
         summary.duration_s = (summary.end_ns - summary.start_ns) / 1e9
     summary.channels = sorted(channels.values(), key=lambda c: (c.topic, c.invalid or ""))
     for path in paths:
-        for name, data in _metadata(Path(path)):
+        for name, data in read_metadata(path, on_damage):
             if name == DROPS_META:
                 summary.drops += int(data.get("count", 0))
             elif name == TOTALS_META or name == "netrobot":
