@@ -290,11 +290,16 @@ def cat(files: tuple[Path, ...], topics: tuple[str, ...], limit: int | None,
     help="Where to write the repaired recording (never overwritten).",
 )
 def recover(src: Path, output: Path) -> None:
-    """Turn a truncated recording into a valid, indexed one."""
+    """Turn a truncated or damaged recording into a valid, indexed one.
+
+    Keeps every whole record: a damaged chunk is skipped and counted, and reading goes on
+    at the next whole record. What was lost is said in one line and kept in the output's
+    netrobot.recover metadata.
+    """
     report = recover_file(src, output)
     click.echo(
         f"recovered {report.messages} messages on {report.channels} channels into "
-        f"{output} (stopped at: {report.stopped_at})"
+        f"{output}; {report.describe_loss()} (stopped at: {report.stopped_at})"
     )
 
 

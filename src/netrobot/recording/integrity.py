@@ -28,6 +28,11 @@ DATA_END = struct.Struct("<BQI")  # opcode, length, data section crc
 _CRC_BLOCK = 1 << 20
 
 
+def plural(n: int, what: str) -> str:
+    """``1 chunk``, ``2 chunks``."""
+    return f"{n} {what}" if n == 1 else f"{n} {what}s"
+
+
 def utc_text(ns: int) -> str:
     """A log time (ns since the Unix epoch) as ISO-8601 UTC to the hundredth of a second."""
     return dt.datetime.fromtimestamp(ns / 1e9, dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")[:-4]
@@ -48,12 +53,21 @@ class Damage:
     messages: int | None = None
     """Messages lost with it, when known."""
 
-    def describe(self) -> str:
-        times = ""
+    def times(self) -> str:
+        """The log-time range as text ("" when unknown)."""
         if self.start_ns is not None and self.end_ns is not None:
-            times = f", log time {utc_text(self.start_ns)} to {utc_text(self.end_ns)}"
+            return f"{utc_text(self.start_ns)} to {utc_text(self.end_ns)}"
+        if self.start_ns is not None:
+            return f"after {utc_text(self.start_ns)}"
+        if self.end_ns is not None:
+            return f"before {utc_text(self.end_ns)}"
+        return ""
+
+    def describe(self) -> str:
+        times = f", log time {self.times()}" if self.times() else ""
         lost = "" if self.messages is None else f", {self.messages} messages"
-        return f"damaged {self.part} at byte {self.offset}{times}{lost}: {self.reason}"
+        where = "" if self.part == "data section" else f" at byte {self.offset}"
+        return f"damaged {self.part}{where}{times}{lost}: {self.reason}"
 
 
 class DamageError(ValueError):

@@ -18,7 +18,7 @@ from netrobot.errors import RecordingError
 from netrobot.files import recording_problem, recover_hint
 from netrobot.recording.channels import META_INVALID, to_wire
 from netrobot.recording.chunk_reader import RawMessage, iter_messages
-from netrobot.recording.integrity import Damage, DamageError, check_data_section, utc_text
+from netrobot.recording.integrity import Damage, DamageError, check_data_section, plural
 
 FileDamageHandler = Callable[[Path, Damage], None]
 """Told of each damaged part a reader skips, with the file it is in."""
@@ -114,13 +114,16 @@ class DamageLog:
         """One line: what was skipped and lost; None when nothing was."""
         if not self.skipped:
             return None
-        chunks = sum(d.part == "chunk" for d in self.skipped.values())
-        times = [(d.start_ns, d.end_ns) for d in self.skipped.values()
-                 if d.start_ns is not None and d.end_ns is not None]
-        ranges = ", ".join(f"{utc_text(a)} to {utc_text(b)}" for a, b in sorted(times))
-        return (f"warning: skipped {chunks} damaged chunks and "
-                f"{len(self.skipped) - chunks} other damaged parts: {self.messages_lost} "
-                f"messages lost" + (f" (log time {ranges})" if ranges else ""))
+        damaged = list(self.skipped.values())
+        chunks = sum(d.part == "chunk" for d in damaged)
+        parts = [plural(chunks, "damaged chunk")] if chunks else []
+        if len(damaged) > chunks:
+            parts.append(plural(len(damaged) - chunks, "other damaged part"))
+        ranges = ", ".join(d.times() for d in sorted(damaged, key=lambda d: d.start_ns or 0)
+                           if d.times())
+        return (f"warning: skipped {' and '.join(parts)}: "
+                f"{plural(self.messages_lost, 'message')} lost"
+                + (f" (log time {ranges})" if ranges else ""))
 
 
 def _iter_file(
