@@ -22,17 +22,18 @@ escaping it), and to ``cat --skip-damaged``. Each run is one of:
 
 For ``recover``, the output is read back: ``success`` when it holds every original message,
 ``warned`` when it lacks only messages of damaged chunks and its line says what was lost,
-``silently_different`` when it holds a message the original does not, lacks one of an
-undamaged chunk (key, log and publish time, sequence, payload), or lost something unsaid.
+``lost_intact`` when it lacks a message of an undamaged chunk (by key, log and publish time,
+sequence and payload), ``silently_different`` when it holds a message the original does
+not, or lost messages without saying so.
 ``recovered_open`` counts recovered files that ``info`` then reads.
 
 Baseline, same run: the same mutants read by the ``mcap`` library's own reader with CRC
 checks on (``make_reader(validate_crcs=True).iter_messages``): ``error``, ``success`` or
 ``silently_different``.
 
-``--src DIR`` runs another checkout's ``netrobot`` (its ``src``) on the same files: the
-"before" table of the closing note comes from ``--src`` pointing at the commit before
-issue 22. The last stdout line is one JSON object; progress goes to stderr.
+``--src DIR`` runs another checkout's ``netrobot`` (its ``src``; ``cat --skip-damaged`` left
+out) on the same files: the "before" table of the closing note comes from ``--src`` pointing
+at the commit before issue 22 (``git archive afd4e33 src | tar -x -C /tmp/before``). The last stdout line is one JSON object; progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -54,7 +55,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 KINDS = ("bitflip", "truncate", "zero", "swap")
-CATEGORIES = ("success", "clean_error", "traceback", "silently_different", "warned")
+CATEGORIES = ("success", "clean_error", "traceback", "silently_different", "warned",
+              "lost_intact")
 COMMANDS = ("info", "cat", "recover", "train", "cat --skip-damaged")
 BLOCK = 4096
 CHUNK_BYTES = 16 << 10
@@ -257,9 +259,12 @@ def classify_recover(code, stdout, stderr, fixed: Path, mutant: Mutant,
     kept = set(got)
     intact = {m for span, rows in by_chunk.items()
               if not any(a < span[1] and span[0] < b for a, b in mutant.damaged) for m in rows}
-    said_lost = " lost " in stdout and "nothing lost" not in stdout
-    if kept - everything or intact - kept:
+    said_lost = (" lost " in stdout and "nothing lost" not in stdout) or (
+        "stopped at: " in stdout and "stopped at: end of file" not in stdout)  # before issue 22
+    if kept - everything:
         return "silently_different", opens
+    if intact - kept:
+        return "lost_intact", opens
     if kept == everything:
         return "success", opens
     return ("warned" if said_lost else "silently_different"), opens
@@ -289,7 +294,8 @@ def run(args: argparse.Namespace) -> dict:
     workdir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     recordings = make_recordings(workdir, args.interactions, (1, 2))
-    commands = [c for c in COMMANDS if not (args.no_train and c == "train")]
+    commands = [c for c in COMMANDS if not (args.no_train and c == "train")
+                and not (args.src and c == "cat --skip-damaged")]  # older: no such flag
     tables = {c: collections.Counter() for c in commands}
     per_kind = {k: {c: collections.Counter() for c in commands} for k in KINDS}
     baseline = collections.Counter()
