@@ -33,7 +33,9 @@ checks on (``make_reader(validate_crcs=True).iter_messages``): ``error``, ``succ
 
 ``--src DIR`` runs another checkout's ``netrobot`` (its ``src``; ``cat --skip-damaged`` left
 out) on the same files: the "before" table of the closing note comes from ``--src`` pointing
-at the commit before issue 22 (``git archive afd4e33 src | tar -x -C /tmp/before``). The last stdout line is one JSON object; progress goes to stderr.
+at the commit before issue 22 (``git archive afd4e33 src sites scenarios | tar -x -C
+/tmp/before``, then ``--src /tmp/before/src``). The last stdout line is one JSON object;
+progress goes to stderr.
 """
 
 from __future__ import annotations
