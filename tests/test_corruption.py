@@ -78,11 +78,25 @@ def test_a_damaged_message_index_costs_a_parse_not_wrong_messages(recording):
     assert _messages(bytes(damaged)) == _messages(data)
 
 
-def test_a_damaged_summary_is_refused(recording):
-    data = bytearray(recording.read_bytes())
+def test_a_damaged_summary_is_refused_or_read_around(recording):
+    """Its indexes cannot be believed: an error, or (skipping) a record-by-record read."""
+    original = recording.read_bytes()
+    data = bytearray(original)
     data[-60] ^= 0x01  # inside the summary section
     with pytest.raises(DamageError, match="summary CRC mismatch"):
-        _messages(bytes(data), on_damage=lambda d: None)
+        _messages(bytes(data))
+    skipped = []
+    assert _messages(bytes(data), on_damage=skipped.append) == _messages(original)
+    assert skipped[0].part == "summary"
+
+
+def test_a_cut_file_read_with_skipping_is_a_prefix(recording):
+    original = recording.read_bytes()
+    skipped = []
+    got = _messages(original[: len(original) * 2 // 3], on_damage=skipped.append)
+    whole = _messages(original)
+    assert got and got == whole[: len(got)]
+    assert [d.part for d in skipped] == ["summary", "records"]
 
 
 def test_recover_keeps_every_chunk_around_a_damaged_one(recording, tmp_path):

@@ -13,17 +13,21 @@ sorted; a file whose chunks overlap, or that has no index, is read by ``mcap`` i
 from __future__ import annotations
 
 import collections
+import io
+import mmap
 import struct
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import BinaryIO, NamedTuple, TypeVar
 
 import numpy as np
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import ChunkIndex
 
 from netrobot.recording.integrity import (
+    Damage,
     DamageError,
     DamageHandler,
     check_summary,
@@ -31,6 +35,7 @@ from netrobot.recording.integrity import (
     chunk_records,
     parse_chunk,
 )
+from netrobot.recording.recover import salvage_messages
 
 _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -254,16 +259,26 @@ def iter_messages(
     ``message_type`` (``RawMessage`` or a subclass with the same fields) is built for each.
     The stream belongs to this iterator until it is exhausted or closed. Damaged bytes
     (:mod:`netrobot.recording.integrity`) raise :class:`DamageError`; with ``on_damage``, a
-    damaged chunk is handed to it and skipped instead (a damaged summary always raises: then
-    no index can be believed, and ``netrobot recover`` is the way to read the file).
+    damaged chunk is handed to it and skipped instead, and a file whose summary is damaged
+    or missing (cut short) is read record by record as ``netrobot recover`` reads it.
     """
-    start = stream.tell()
-    check_summary(stream)
-    stream.seek(start)
-    reader = make_reader(stream, validate_crcs=True)
-    summary = reader.get_summary()
     lo = start_ns if start_ns is not None else 0
     hi = end_ns if end_ns is not None else 1 << 64
+    start = stream.tell()
+    try:
+        check_summary(stream)
+        stream.seek(start)
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+    except (DamageError, McapError, EOFError, ValueError, struct.error) as exc:
+        if on_damage is None:
+            raise
+        damage = exc.damage if isinstance(exc, DamageError) else Damage(
+            "summary", stream.seek(0, 2), "none to read: the file is cut short or its end is "
+            f"damaged ({type(exc).__name__})")
+        on_damage(damage)
+        yield from _salvaged(stream, lo, hi, keep_topic, message_type, on_damage)
+        return
     ordered = _ordered_chunks(summary.chunk_indexes) if summary is not None else None
     if summary is None or ordered is None:
         for raw in _heap_ordered(reader, lo, hi, keep_topic):
@@ -318,6 +333,32 @@ def iter_messages(
         for _, future in pending:
             future.cancel()
         loader.shutdown(wait=True)
+
+
+def _salvaged(
+    stream: BinaryIO, lo: int, hi: int, keep_topic: Callable[[str], bool],
+    message_type: type[M], on_damage: DamageHandler,
+) -> Iterator[M]:
+    """A file with no summary to believe, read record by record as ``recover`` reads it:
+    whole chunks in file order (a recorder writes them in time order), each in log-time
+    order; damaged parts go to ``on_damage``."""
+    stream.seek(0)
+    try:
+        data: bytes | mmap.mmap = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
+    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+        data = stream.read()
+    infos: dict[int, ChannelInfo] = {}
+    for channel, schema, message in salvage_messages(data, on_damage):
+        if not lo <= message.log_time < hi:
+            continue
+        info = infos.get(channel.id)
+        if info is None:
+            info = infos[channel.id] = ChannelInfo(
+                channel.topic, channel.message_encoding, schema.name if schema else "",
+                channel.metadata, schema.encoding if schema else "")
+        if keep_topic(info.topic):
+            yield _new_tuple(message_type, (info, message.log_time, message.publish_time,
+                                            message.sequence, bytes(message.data)))
 
 
 def _heap_ordered(

@@ -19,6 +19,7 @@ from netrobot.files import recording_problem, recover_hint
 from netrobot.recording.channels import META_INVALID, to_wire
 from netrobot.recording.chunk_reader import RawMessage, iter_messages
 from netrobot.recording.integrity import Damage, DamageError, check_data_section, plural
+from netrobot.recording.recover import salvage_metadata
 
 FileDamageHandler = Callable[[Path, Damage], None]
 """Told of each damaged part a reader skips, with the file it is in."""
@@ -110,6 +111,12 @@ class DamageLog:
         """Messages in the skipped parts (those whose count is known)."""
         return sum(d.messages or 0 for d in self.skipped.values())
 
+    @property
+    def count_known(self) -> bool:
+        """Whether every skipped part that held messages says how many."""
+        return all(d.messages is not None for d in self.skipped.values()
+                   if d.part in ("chunk", "records"))
+
     def summary(self) -> str | None:
         """One line: what was skipped and lost; None when nothing was."""
         if not self.skipped:
@@ -123,6 +130,7 @@ class DamageLog:
                            if d.times())
         return (f"warning: skipped {' and '.join(parts)}: "
                 f"{plural(self.messages_lost, 'message')} lost"
+                + ("" if self.count_known else " and an unknown number more")
                 + (f" (log time {ranges})" if ranges else ""))
 
 
@@ -153,18 +161,27 @@ def read_metadata(
     """A file's metadata records ``(name, values)``, once its summary and data-section CRCs
     check (metadata records lie between chunks, where only the data-section CRC guards
     them). With ``on_damage``, a data section that does not check is reported to it and
-    the records are read anyway; a damaged summary always raises."""
+    the records are read anyway; a file with no summary to believe is read record by
+    record."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
             try:
                 check_data_section(f)
+                f.seek(0)
+                return [(m.name, dict(m.metadata)) for m in make_reader(f).iter_metadata()]
             except DamageError as exc:
-                if on_damage is None or exc.damage.part == "summary":
+                if on_damage is None:
                     raise
                 on_damage(path, exc.damage)
-            f.seek(0)
-            return [(m.name, dict(m.metadata)) for m in make_reader(f).iter_metadata()]
+                if exc.damage.part != "summary":
+                    f.seek(0)
+                    return [(m.name, dict(m.metadata)) for m in make_reader(f).iter_metadata()]
+            except (McapError, EOFError, ValueError, struct.error):
+                if on_damage is None:
+                    raise
+            f.seek(0)  # no summary to believe: read it record by record
+            return salvage_metadata(f.read(), functools.partial(on_damage, path))
     except DamageError as exc:
         raise damage_problem(path, exc.damage) from exc
     except Exception as exc:  # mcap raises several unrelated types on damaged files

@@ -30,6 +30,7 @@ from netrobot.errors import RecordingError
 from netrobot.files import mcap_state, not_mcap_message, output_file
 from netrobot.recording.integrity import (
     Damage,
+    DamageHandler,
     check_summary,
     chunk_records,
     parse_chunk,
@@ -207,6 +208,7 @@ class _Salvage:
         self.writer: Writer | None = None
         self.header: Header | None = None
         self.stopped_at = "end of file"
+        self.on_lost: DamageHandler | None = None
 
     # -- the scan --------------------------------------------------------------------------
     def _plausible_head(self, pos: int) -> bool:
@@ -289,6 +291,8 @@ class _Salvage:
 
     # -- what was lost ---------------------------------------------------------------------
     def _note(self, damage: Damage, count: int | None) -> None:
+        if self.on_lost is not None:
+            self.on_lost(damage)
         self.lost.append(damage)
         self.lost_counts.append(count)
         if damage.end_ns is None:
@@ -446,3 +450,48 @@ class _Salvage:
             lost = orphans
         return RecoveryReport(self.kept, len(self.channel_ids), len(self.schema_ids),
                               self.stopped_at, tuple(self.lost), lost)
+
+
+def salvage_messages(
+    data: bytes | memoryview, on_damage: DamageHandler
+) -> Iterator[tuple[Channel, Schema | None, Message]]:
+    """Every message of a whole chunk (or outside chunks) in file order, each chunk's in
+    log-time order, for a file whose summary is missing or damaged; every damaged part is
+    handed to ``on_damage`` as it is met (``--skip-damaged`` readers of such files)."""
+    salvage = _Salvage(memoryview(data), None, "")
+    salvage.on_lost = on_damage
+    unknown = 0
+    for _, opcode, record in salvage.records():
+        if opcode == Opcode.CHUNK:
+            inner = record[1]
+        elif isinstance(record, Schema | Channel | Message):
+            inner = [(opcode, record)]
+        else:
+            continue
+        messages = []
+        for _, item in inner:
+            if isinstance(item, Message):
+                messages.append(item)
+            else:
+                salvage._take(0, item)
+        messages.sort(key=lambda m: m.log_time)
+        for message in messages:
+            channel = salvage.channels.get(message.channel_id)
+            if channel is None:
+                unknown += 1
+                continue
+            yield channel, salvage.schemas.get(channel.schema_id), message
+    if unknown:
+        on_damage(Damage("records", len(data), "messages on channels whose records are lost",
+                         messages=unknown))
+
+
+def salvage_metadata(
+    data: bytes | memoryview, on_damage: DamageHandler
+) -> list[tuple[str, dict[str, str]]]:
+    """The whole metadata records of a file whose summary is missing or damaged."""
+    salvage = _Salvage(memoryview(data), None, "")
+    salvage.on_lost = on_damage
+    return [(r.name, dict(r.metadata)) for _, _, r in salvage.records()
+            if isinstance(r, Metadata)]
+
