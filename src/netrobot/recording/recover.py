@@ -39,6 +39,7 @@ from netrobot.recording.integrity import (
 
 RECOVER_META = "netrobot.recover"
 _HEAD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MAX_OPCODE = int(Opcode.DATA_END)
 _CANDIDATE = re.compile(rb"(?=[\x01-\x0f].{5}\x00\x00\x00)", re.S)
 """Where a record may begin: a known opcode and a length under 2**40 (overlapping matches)."""
@@ -181,7 +182,14 @@ def _inner_records(raw: bytes) -> list[tuple[int, object]]:
         opcode, length = _HEAD.unpack_from(raw, pos)
         if pos + 9 + length > len(raw):
             raise _Bad("a record runs past the end of its chunk")
-        if opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE):
+        if opcode == Opcode.MESSAGE:  # the hot path: one struct call, no stream object
+            if length < _MESSAGE.size:
+                raise _Bad("message record too short")
+            channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(raw, pos + 9)
+            out.append((opcode, Message(channel_id=channel_id, sequence=sequence,
+                                        log_time=log_time, publish_time=publish_time,
+                                        data=raw[pos + 9 + _MESSAGE.size : pos + 9 + length])))
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
             out.append((opcode, _parse(opcode, view[pos + 9 : pos + 9 + length])))
         pos += 9 + length
     return out
