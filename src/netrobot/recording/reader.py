@@ -83,11 +83,8 @@ def topic_filter(key_exprs: Iterable[str] | None):
 
 def damage_problem(path: str | Path, damage: Damage) -> RecordingError:
     """A damaged part of ``path`` as one line, saying what can still be done."""
-    if damage.part == "chunk":
-        advice = f"--skip-damaged reads the rest, or {recover_hint(path)}"
-    else:
-        advice = recover_hint(path)
-    return RecordingError(f"{path}: {damage.describe()}; {advice}")
+    return RecordingError(f"{path}: {damage.describe()}; --skip-damaged reads the rest, or "
+                          f"{recover_hint(path)}")
 
 
 @dataclass
