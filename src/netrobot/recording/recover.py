@@ -28,6 +28,7 @@ from mcap.writer import Writer
 
 from netrobot.errors import RecordingError
 from netrobot.files import mcap_state, not_mcap_message, output_file
+from netrobot.recording.chunked_writer import MAGIC
 from netrobot.recording.integrity import (
     Damage,
     DamageHandler,
@@ -85,7 +86,7 @@ def recover(src: str | Path, dst: str | Path) -> RecoveryReport:
     if not src.is_file():
         raise RecordingError(f"{src}: no such file")
     state = mcap_state(src)
-    if state in ("empty", "not_mcap"):
+    if state == "empty" or (state == "not_mcap" and not _ends_like_mcap(src)):
         raise RecordingError(f"{not_mcap_message(src, state)}: nothing to recover")
     output_file(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -97,6 +98,16 @@ def recover(src: str | Path, dst: str | Path) -> RecoveryReport:
     except BaseException:
         dst.unlink(missing_ok=True)
         raise
+
+
+def _ends_like_mcap(path: Path) -> bool:
+    """An MCAP file whose first bytes are damaged still ends with the closing magic."""
+    with open(path, "rb") as f:
+        size = f.seek(0, 2)
+        if size < 16:
+            return False
+        f.seek(size - 8)
+        return f.read(8) == MAGIC
 
 
 @dataclass
