@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
+from netrobot.cli.options import skip_damaged_option
 from netrobot.cli.paths import OUTPUT_FILE
+from netrobot.recording.reader import DamageLog
 
 
 def _mark(text: str) -> tuple[float, float]:
@@ -34,8 +36,10 @@ def _mark(text: str) -> tuple[float, float]:
                    "(default: the whole recording).")
 @click.option("--plot", "plot_path", type=OUTPUT_FILE, default=None,
               help="Also plot each sensor's residuals to this PNG.")
+@skip_damaged_option
 def calibrate(recordings: tuple[Path, ...], site_ref: str, output: Path, anchor: str | None,
-              marks: tuple[str, ...], marks_until: float | None, plot_path: Path | None) -> None:
+              marks: tuple[str, ...], marks_until: float | None, plot_path: Path | None,
+              damage: DamageLog | None) -> None:
     """Calibrate the site's ceiling sensors from recorded depth frames that start with the
     empty shop and then show people walking through the overlaps: height and tilt from the
     floor, x, y and yaw from people seen by two sensors at once. Writes the site with the
@@ -50,8 +54,8 @@ def calibrate(recordings: tuple[Path, ...], site_ref: str, output: Path, anchor:
 
     def frames():
         for msg in read_messages(recordings, topics=[f"{keys.ROOT}/*/perception/depth/*"],
-                                 include_invalid=False):
-            header, pixels = codec.decode_depth(msg.wire, key=msg.topic)
+                                 include_invalid=False, on_damage=damage):
+            header, pixels = codec.decode_depth(msg.wire(), key=msg.topic)
             yield msg.topic.rsplit("/", 1)[-1], header.stamp_ns, millimetres(header, pixels)
 
     result = run(site, frames(), anchor=anchor, marks=[_mark(m) for m in marks],
