@@ -207,7 +207,9 @@ def _inner_records(raw: bytes) -> list[tuple[int, object]]:
 
 
 class _Salvage:
-    """One pass over a damaged file, writing what is whole into a fresh writer."""
+    """One pass over a damaged file: its whole records (``records``), what was lost
+    (``lost``; each also told to ``on_lost`` as it is met), and, for ``recover``, the whole
+    records written into a fresh writer (``into``)."""
 
     def __init__(self, data: memoryview, summary: _Summary | None, name: str) -> None:
         self.data = data
