@@ -18,6 +18,10 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.timeout(1200)
+"""The module's cases are ~130 fresh interpreters, run once for all tests in its first
+test's setup: minutes on a loaded 2-core machine."""
+
 NETROBOT = [sys.executable, "-m", "netrobot"]
 ISOLATED = ["-l", "tcp/127.0.0.1:0"]
 IN, OUT = "{in}", "{out}"
