@@ -16,6 +16,15 @@ that product's value of the asked attribute (``Scenario.answers_right``).
   customer turn they answer (``context_weight=1``, the clusterer's previous default).
 - ``nb_rate`` (baseline): the speech element by the paper's naive Bayes
   (``speech_head="nb"``) instead of the linear head.
+- ``placed_rate`` (baseline, same model): the typical utterance said at the predicted place,
+  as recorded, without product slots filled from the table (what the robot said before
+  :mod:`netrobot.learning.slots`).
+
+``--changed-products``: the model is trained on the shop as it is; then every attribute value
+of every product, brand and model included, is changed and one product added, **in the site
+only** (:func:`changed_site`), and the held-out interactions are simulated in the changed shop
+(its shopkeepers state the new values). The model is not retrained: it is only given the new
+table (``ShopkeeperModel.use_products``), as a robot whose site file was edited.
 
 The last stdout line is one JSON object; progress goes to stderr.
 """
@@ -24,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
@@ -31,8 +41,12 @@ from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
 
+import msgspec
+
+from netrobot.learning.labels import place_of
 from netrobot.learning.model import ShopkeeperModel, read_inputs
 from netrobot.learning.rows import ActionPair
+from netrobot.shop.site import Product, Site, check_site
 from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.scenario import Scenario, load_scenario
 
@@ -43,6 +57,35 @@ def _shop(kind: str) -> Scenario:
     shop = load_scenario("camera-shop")
     return shop.narrowed(NARROW_INTENTS if kind == "narrow" else
                          [i.id for i in shop.dialogue.intents])
+
+
+def _changed(value: str, other: str, k: int) -> str:
+    """Another value for an attribute: another product's, or (when that is the same or
+    either contains the other) the old one with its numbers moved and a word added."""
+    if other.lower() not in value.lower() and value.lower() not in other.lower():
+        return other
+    bumped = re.sub(r"\d+", lambda m: str(int(m.group()) + 7 + k), value)
+    return bumped if bumped != value else f"the new {value}"
+
+
+def changed_site(site: Site) -> Site:
+    """The same shop with every product's brand, model and attribute values changed (each
+    product takes the next one's, see :func:`_changed`) and one product added that is on no
+    display."""
+    products = site.products
+    changed = []
+    for k, p in enumerate(products):
+        nxt = products[(k + 1) % len(products)]
+        changed.append(Product(
+            id=p.id, brand=_changed(p.brand, nxt.brand + " Imaging", k),
+            model=_changed(p.model, f"{nxt.model} Mark {k + 2}", k),
+            attributes={a: _changed(v, nxt.attributes.get(a, v), k)
+                        for a, v in p.attributes.items()}))
+    first = products[0]
+    changed.append(Product(id="fujifilm", brand="Fujifilm", model="X100V",
+                           attributes={a: f"the Fujifilm {v}" for a, v in
+                                       first.attributes.items()}))
+    return check_site(msgspec.structs.replace(site, products=changed), "changed site")
 
 
 def questions(shop: Scenario, rows: list[ActionPair]) -> list[tuple[int, str, str]]:
@@ -86,22 +129,41 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--train", type=int, default=50, help="Training interactions.")
     p.add_argument("--test", type=int, default=30, help="Held-out interactions.")
     p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--changed-products", action="store_true",
+                   help="Test in the shop with every product value changed (not retrained).")
     args = p.parse_args(argv)
     shop = _shop(args.shop)
+    tested = shop.in_site(changed_site(shop.site)) if args.changed_products else shop
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="netrobot-answers-") as tmp:
         print(f"simulating {args.train} + {args.test} interactions ...", file=sys.stderr)
         [train] = simulate_to_mcap(shop, Path(tmp) / "train.mcap", interactions=args.train,
                                    seed=args.seed, progress=True).paths
-        [test] = simulate_to_mcap(shop, Path(tmp) / "test.mcap", interactions=args.test,
+        [test] = simulate_to_mcap(tested, Path(tmp) / "test.mcap", interactions=args.test,
                                   seed=args.seed + 1000, progress=True).paths
         data = read_inputs([str(train)], shop.site, progress=False)
-        held_out = read_inputs([str(test)], shop.site, progress=False).rows
+        held_out = read_inputs([str(test)], tested.site, progress=False).rows
     print("training ...", file=sys.stderr)
-    model = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops
-                            ).fit(data.rows)
-    right, n = _score(shop, model, held_out, lambda q: q.utterance)
-    unplaced, _ = _score(shop, model, held_out, lambda q: model.utterance(q.speech_cluster))
+    model = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops,
+                            products=shop.site.products).fit(data.rows)
+    model.use_products(tested.site.products)  # the site file as it is now
+    right, n = _score(tested, model, held_out, lambda q: q.utterance)
+    placed, _ = _score(tested, model, held_out,
+                       lambda q: model.utterance(q.speech_cluster, place_of(q.action)))
+    unplaced, _ = _score(tested, model, held_out, lambda q: model.utterance(q.speech_cluster))
+    if args.changed_products:
+        result = {
+            "shop": args.shop, "changed_products": True, "train_interactions": args.train,
+            "test_interactions": args.test, "questions": n, "right_answers": right,
+            "right_answer_rate": round(right / n, 4) if n else None,
+            "placed_rate": round(placed / n, 4) if n else None,
+            "unplaced_rate": round(unplaced / n, 4) if n else None,
+            "templates": len(model.slots_.templates_) if model.slots_ else 0,
+            "speech_clusters": int(model.clusterer.n_clusters_),
+            "wall_s": round(time.perf_counter() - started, 1),
+        }
+        print(json.dumps(result), flush=True)
+        return
     print("training with the customer turn in the clusters ...", file=sys.stderr)
     turn = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops,
                            clusterer_params={"context_weight": 1.0}).fit(data.rows)
@@ -114,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
         "shop": args.shop, "train_interactions": args.train, "test_interactions": args.test,
         "questions": n, "right_answers": right,
         "right_answer_rate": round(right / n, 4) if n else None,
+        "placed_rate": round(placed / n, 4) if n else None,
         "unplaced_rate": round(unplaced / n, 4) if n else None,
         "turn_context_rate": round(with_turn / n, 4) if n else None,
         "nb_rate": round(with_nb / n, 4) if n else None,

@@ -113,15 +113,19 @@ def speech_terms(text: str, *, bigrams: bool = True) -> frozenset[str]:
 
 
 def spatial_terms(row: ActionPair) -> frozenset[str]:
-    """F_spatial: discrete locations of both people and whether (and where) they move."""
-    return frozenset({
+    """F_spatial: discrete locations of both people and whether (and where) they move; a
+    yield (the customer stands still in silence) adds its own term."""
+    terms = {
         f"customer_location={row.customer_location}",
         f"shopkeeper_location={row.shopkeeper_location}",
         f"customer_moving={int(row.customer_from != NONE)}",
         f"customer_from={row.customer_from}",
         f"customer_to={row.customer_to}",
         f"shopkeeper_moving={int(row.shopkeeper_from != NONE)}",
-    })
+    }
+    if row.customer_yield:
+        terms.add("customer_yield=1")
+    return frozenset(terms)
 
 
 def formation_terms(row: ActionPair) -> frozenset[str]:

@@ -56,14 +56,15 @@ from netrobot.learning.evaluation import (
 )
 from netrobot.learning.features import TrialHistory
 from netrobot.learning.labelers import ClustererLabeler
-from netrobot.learning.labels import ResponseLabel, place_of
+from netrobot.learning.labels import ResponseLabel, place_of, spatial_target
 from netrobot.learning.model_store import ModelError, StoredModel, load_model, save_model
 from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair
+from netrobot.learning.slots import ProductSlots
 from netrobot.learning.stops import StopLocations
 from netrobot.learning.utterances import UNASSIGNED, UtteranceClusterer
 from netrobot.recording.reader import FileDamageHandler
-from netrobot.shop.site import Site, load_site
+from netrobot.shop.site import Product, Site, load_site
 
 PredictorKind = Literal["improved", "faithful", "majority"]
 PREDICTORS: dict[str, type] = {
@@ -149,6 +150,11 @@ class ShopkeeperModel:
     clusterer_params: dict[str, Any] | None = None
     predictor_params: dict[str, Any] | None = None
     """Keyword arguments of the predictor (e.g. ``groups`` of the improved one)."""
+    products: Sequence[Product] | None = None
+    """The product table of the training site: with it, :meth:`fit` learns where product
+    facts go in the speech classes (:mod:`~netrobot.learning.slots`), and the robot states
+    them from the table given by :meth:`use_products` (the current site file) or else this
+    one."""
 
     def __post_init__(self) -> None:
         if self.kind not in PREDICTORS:
@@ -164,7 +170,9 @@ class ShopkeeperModel:
             raise ValueError("no rows to train on")
         steps = tqdm(total=3, desc="training", unit="step", disable=not progress)
         steps.set_postfix_str("clustering speech")
-        self.labeler_ = make_labeler(**(self.clusterer_params or {})).fit(rows)
+        self.labeler_ = make_labeler(**(self.clusterer_params or {})).fit(self._abstracted(rows))
+        if self.products is not None:
+            self._say_as_said(rows)
         steps.update()
         steps.set_postfix_str("labelling")
         # the training rows get the clusters the clustering gave them (``labels_``), not a
@@ -179,11 +187,63 @@ class ShopkeeperModel:
                                           ).fit(rows, y)
         steps.update()
         steps.close()
+        self.slots_ = None if self.products is None else self._fit_slots(rows)
         self.n_rows_ = len(rows)
         self.n_trials_ = len({r.trial for r in rows})
         self.n_classes_ = len(set(y))
         self.majority_share_ = max(Counter(y).values()) / len(y)
         return self
+
+    def _abstracted(self, rows: Sequence[ActionPair]) -> list[ActionPair]:
+        """With a product table, the rows with the product values in the shopkeeper's speech
+        replaced by slot words (:func:`~netrobot.learning.slots.abstracted`), which is what
+        speech is clustered on: a class is what is said, whichever product it is about."""
+        if self.products is None:
+            return list(rows)
+        said = [r for r in rows if r.shopkeeper_speech != NONE]
+        places = [place_of(ResponseLabel(NONE, *spatial_target(r))) for r in said]
+        texts = iter(ProductSlots().abstract(places, [r.shopkeeper_speech for r in said],
+                                             self.products))
+        return [r if r.shopkeeper_speech == NONE
+                else msgspec.structs.replace(r, shopkeeper_speech=next(texts)) for r in rows]
+
+    def _say_as_said(self, rows: Sequence[ActionPair]) -> None:
+        """Typical utterances (per class, and per class and place) of what was actually
+        said, for classes clustered on abstracted speech; junk classes stay silent."""
+        from netrobot.learning.labelers import typical_utterance
+
+        labeler = self.labeler_
+        labels = [str(c) for c in self.clusterer.labels_.tolist()]
+        said = [r.shopkeeper_speech for r in rows if r.shopkeeper_speech != NONE]
+        members: dict[str, list[str]] = {}
+        for label, text in zip(labels, said, strict=True):
+            members.setdefault(label, []).append(text)
+        labeler.utterances_ = {k: NONE if labeler.utterances_.get(k, NONE) == NONE
+                               else typical_utterance(v) for k, v in members.items()}
+        labeler._learn_places(rows, labels)
+
+    def _fit_slots(self, rows: Sequence[ActionPair]) -> ProductSlots:
+        said = [r for r in rows if r.shopkeeper_speech != NONE]
+        classes = [str(c) for c in self.clusterer.labels_.tolist()]
+        places = [place_of(ResponseLabel(c, *spatial_target(r)))
+                  for c, r in zip(classes, said, strict=True)]
+        return ProductSlots().fit(classes, places, [r.shopkeeper_speech for r in said],
+                                  self.products or ())
+
+    def use_products(self, products: Sequence[Product]) -> ShopkeeperModel:
+        """State product facts from this table from now on (a reloaded site file's)."""
+        self.products = list(products)
+        return self
+
+    def say(self, speech_cluster: str, place: str) -> str:
+        """What the robot says for a speech class at ``place``: the class's template filled
+        from the current product table when it has one and the table has the product at
+        ``place`` (:mod:`~netrobot.learning.slots`), else :meth:`utterance`."""
+        text = self.utterance(speech_cluster, place)
+        slots = getattr(self, "slots_", None)
+        if not text or slots is None:
+            return text
+        return slots.say(speech_cluster, place, self.products or ()) or text
 
     @property
     def clusterer(self) -> UtteranceClusterer:
@@ -191,7 +251,7 @@ class ShopkeeperModel:
 
     def labels(self, rows: Sequence[ActionPair]) -> list[ResponseLabel]:
         """The actual robot-action classes of recorded rows (in this model's clusters)."""
-        return self.labeler_.transform(rows)
+        return self.labeler_.transform(self._abstracted(rows))
 
     def utterance(self, speech_cluster: str, place: str | None = None) -> str:
         """What the robot says for a speech class (at ``place``: the typical utterance said
@@ -220,7 +280,7 @@ class ShopkeeperModel:
     def _prediction(self, action: ResponseLabel, confidence: float) -> Prediction:
         return Prediction(formation=action.formation, target=action.formation_target,
                           location=action.location,
-                          utterance=self.utterance(action.speech, place_of(action)),
+                          utterance=self.say(action.speech, place_of(action)),
                           speech_cluster=action.speech, confidence=float(confidence))
 
     def predict_next(self, history: TrialHistory, row: ActionPair,
@@ -311,6 +371,9 @@ class ShopkeeperModel:
                                   in sorted(self.labeler_.placed_.items())],
             "predictor": pred_cfg,
             "stops": None if self.stops is None else self.stops.to_config(),
+            "products": None if self.products is None else msgspec.to_builtins(
+                list(self.products)),
+            "slots": None if getattr(self, "slots_", None) is None else self.slots_.to_config(),
         }
 
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -352,7 +415,12 @@ class ShopkeeperModel:
                 self.predictor_.label_ = _as_action(pred_cfg["label"])
             else:  # pragma: no cover - depends on the predictor module's API
                 raise ModelError(f"predictor {kind!r} cannot be loaded (no from_arrays)")
-        except (KeyError, ValueError, TypeError) as exc:
+            products = config.get("products")
+            self.products = (None if products is None
+                             else msgspec.convert(products, list[Product]))
+            slots = config.get("slots")
+            self.slots_ = None if slots is None else ProductSlots.from_config(slots)
+        except (KeyError, ValueError, TypeError, msgspec.ValidationError) as exc:
             raise ModelError(f"inconsistent shopkeeper model: {exc}") from exc
         self.n_rows_ = int(meta.get("n_rows", 0))
         self.n_trials_ = int(meta.get("n_trials", 0))

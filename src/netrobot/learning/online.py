@@ -11,7 +11,11 @@ arrival order (no I/O, no clock: time is the samples' ``stamp_ns``) and returns 
   location to where the walk is heading (:func:`destination`: online, at the moment the walk
   starts, only its direction is known, so training uses that too);
 * an **utterance** of a customer (the track it is associated with, else the customer nearest
-  the shopkeeper side).
+  the shopkeeper side);
+* a **yield**: a customer who has stood still for ``yield_s`` with nobody speaking and the
+  shop side not moving (:class:`~netrobot.learning.initiative.YieldTimer`), the cue a
+  proactive shopkeeper answers; checked at every track sample. What the shop side says is
+  heard from utterances or, for the robot itself, :meth:`OnlineRows.hear_shop_side`.
 
 Around it:
 
@@ -41,6 +45,7 @@ from netrobot.learning.formations import (
     FormationClassifier,
     FormationConfig,
 )
+from netrobot.learning.initiative import YIELD_S, YieldTimer
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import Segmenter
 from netrobot.learning.stops import StopLocations
@@ -52,7 +57,7 @@ EXPIRE_S = 3.0
 """A track not heard of for this long (in stamp time) has left the shop."""
 SHOP_SIDE = ("shopkeeper", "robot")
 
-Trigger = Literal["motion_start", "speech"]
+Trigger = Literal["motion_start", "speech", "yield"]
 
 
 def _s(ns: int) -> float:
@@ -298,8 +303,12 @@ class OnlineRows:
                  stops: StopLocations | None = None, robot_id: str | None = None,
                  formation_config: FormationConfig | None = None,
                  segment_params: Mapping[str, float] | None = None,
-                 now_of: Callable[[int, int], int] = max) -> None:
+                 now_of: Callable[[int, int], int] = max,
+                 yield_s: float | None = YIELD_S) -> None:
+        """``yield_s``: how long a customer stands still in silence before that is a yield
+        (None: no yields, as models trained before them expect)."""
         self.stops = stops
+        self.yields = YieldTimer(yield_s)
         self.segment_params = dict(segment_params or {})
         self.presence = Presence(robot_id=robot_id, now_of=now_of)
         self.formation = ShopFormation(self.presence, products, formation_config, stops=stops)
@@ -333,6 +342,8 @@ class OnlineRows:
             if presence.is_customer(tid):
                 self._interaction(tid, track.stamp_ns)
             turns += self._walk(track)
+        turns += [self._turn(tid, presence.now_ns, "yield")
+                  for tid in self.yields.due(presence.now_ns) if tid in self.interactions]
         before = self.formation.state
         self.formation.step()
         if self.formation.state != before:
@@ -341,7 +352,9 @@ class OnlineRows:
 
     def see_utterance(self, utt: AsrUtterance) -> CustomerTurn | None:
         """A customer's utterance (its speaker's role, else its track's), as a turn of the
-        customer it is from: its track, else the one nearest the shopkeeper side."""
+        customer it is from: its track, else the one nearest the shopkeeper side. Anyone's
+        utterance ends every customer's quiet spell."""
+        self.yields.heard(utt.stamp_ns)
         role = utt.speaker_role
         if role == "unknown" and utt.track_id is not None:
             role = self.presence.roles.of(utt.track_id)
@@ -351,6 +364,11 @@ class OnlineRows:
         if tid is None:
             return None
         return self._turn(tid, utt.stamp_ns, "speech", text=utt.text.strip() or NONE)
+
+    def hear_shop_side(self, stamp_ns: int) -> None:
+        """The shop side is speaking at ``stamp_ns`` (the robot's own speech, which reaches
+        no phone): no customer is quiet then."""
+        self.yields.heard(stamp_ns)
 
     def finish(self, end_ns: int) -> None:
         """End every open interaction (the end of a recording)."""
@@ -373,6 +391,7 @@ class OnlineRows:
 
     def _leave(self, tid: int, stamp_ns: int) -> None:
         self._walkers.pop(tid, None)
+        self.yields.forget(tid)
         self.presence.forget(tid)
         inter = self.interactions.pop(tid, None)
         if inter is not None:
@@ -393,12 +412,19 @@ class OnlineRows:
         walker.last_ns = track.stamp_ns
         role = "shopkeeper" if self.presence.shop_side(tid) else self.presence.roles.of(tid)
         turns = []
+        customer = self.presence.is_customer(tid)
         for event in walker.segmenter.step(_s(track.stamp_ns), track.x, track.y):
             closed = event.closed
+            if not customer:
+                self.yields.heard(track.stamp_ns)  # the shop side moved: no one is quiet
+            elif event.kind == "stop" and closed is not None:
+                self.yields.still(tid, min(int(closed.end_s * 1e9), track.stamp_ns))
+            else:
+                self.yields.moved(tid)
             if event.kind != "motion_start" or closed is None:
                 continue
             walker.last_stop = self._label(role, closed.x, closed.y)
-            if self.presence.is_customer(tid):
+            if customer:
                 to = destination(self.stops, "customer", track.x, track.y, track.vx, track.vy,
                                  leaving=walker.last_stop)
                 turns.append(self._turn(tid, track.stamp_ns, "motion_start",
@@ -441,7 +467,7 @@ class OnlineRows:
             formation=formation.kind, formation_target=formation.target,
             customer_from=from_, customer_to=to, customer_location=customer_location,
             shopkeeper_from=sk_from, shopkeeper_to=sk_to, shopkeeper_location=shop_location,
-            customer_speech=text)
+            customer_speech=text, customer_yield=trigger == "yield")
         inter.turns += 1
         return CustomerTurn(trigger, stamp_ns, inter, row, customer, shop)
 
@@ -450,6 +476,7 @@ __all__ = [
     "EXPIRE_S",
     "NO_FORMATION",
     "STALE_S",
+    "YIELD_S",
     "CustomerTurn",
     "Interaction",
     "OnlineRows",

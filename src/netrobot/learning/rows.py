@@ -46,6 +46,9 @@ class ActionPair(msgspec.Struct, frozen=True, kw_only=True):
     shopkeeper_to: str = NONE
     shopkeeper_location: str = NONE
     customer_speech: str = NONE
+    customer_yield: bool = False
+    """The customer's action is a yield: standing still in silence (no motion, no speech;
+    :mod:`netrobot.learning.initiative`)."""
     # -- output: the shopkeeper's next action --------------------------------------------
     out_formation: str = "WAITING"
     out_formation_target: str = NONE
@@ -73,6 +76,7 @@ _CSV_COLUMNS = {  # ActionPair field -> dataset column
     "shopkeeper_to": "SHOPKEEPER_TO_MOTION",
     "shopkeeper_location": "SHOPKEEPER_LOCATION",
     "customer_speech": "CUSTOMER_SPEECH",
+    "customer_yield": "CUSTOMER_YIELD",
     "out_formation": "OUTPUT_SPATIAL_STATE",
     "out_formation_target": "OUTPUT_STATE_TARGET",
     "out_shopkeeper_location": "OUTPUT_SHOPKEEPER_LOCATION",
@@ -98,6 +102,8 @@ def _value(field: str, raw: str | None) -> object:
         return float(text) if text else 0.0
     if field == "reference_cluster_bad":
         return text.upper() == "BAD"
+    if field == "customer_yield":
+        return text.upper() in ("1", "TRUE", "YIELD")
     if field in ("customer_speech", "shopkeeper_speech"):
         return text if text else NONE
     return text.upper() if text else NONE
@@ -126,6 +132,7 @@ def write_interactions_csv(rows: Iterable[ActionPair], path: str | Path) -> None
         for r in rows:
             out = {c: getattr(r, k) for k, c in _CSV_COLUMNS.items()}
             out["IS_BAD_CLUSTER_SHOPKEEPER"] = "BAD" if r.reference_cluster_bad else "0"
+            out["CUSTOMER_YIELD"] = "1" if r.customer_yield else "0"
             writer.writerow(out)
 
 
