@@ -229,7 +229,8 @@ class CustomerAction(Sample, frozen=True):
     action_id: Ident
     interaction_id: Ident
     customer_track_id: TrackId
-    trigger: Literal["speech", "motion_start", "stop"]
+    trigger: Literal["speech", "motion_start", "stop", "yield"]
+    """``yield``: the customer stood still in silence long enough to be answered."""
     formation: FormationKind
     speech_text: Text | None = None
     location: Location | None = None

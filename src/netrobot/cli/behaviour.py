@@ -95,18 +95,20 @@ def clusters(model_dir: Path, settings: SessionSettings, service: dict) -> None:
 @click.option("--robot-id", default="robot-1", show_default=True,
               help="Robot whose actions are published (behaviour/action/<robot-id>).")
 @service_options()
-@session_options(site_description=True)
-def behave(model_dir: Path, track_kind: str, robot_id: str, site: Site,
+@session_options(site_description=True, site_source=True)
+def behave(model_dir: Path, track_kind: str, robot_id: str, site: Site, site_source: str,
            settings: SessionSettings, service: dict) -> None:
     """Tracks, speaker associations and utterances in; for every customer action, the
     customer action (behaviour/customer_action/<track>) and the model's robot action
-    (behaviour/action/<robot>) out. The site's products define PRESENT_X."""
+    (behaviour/action/<robot>) out. The site's products define PRESENT_X; the robot states
+    product facts from the site file's current product table (an edited file is read
+    again, no restart)."""
     from netrobot.learning.services import BehaviourService
 
     model = _load(model_dir)
     with open_session(settings) as session:
         _run(BehaviourService(session, model, robot_id=robot_id, track_kind=track_kind,
-                              site=site, **service))
+                              site=site, site_source=site_source, **service))
 
 
 def announcement_of(model_dir: Path, uri: str | None = None):

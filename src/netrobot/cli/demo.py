@@ -106,7 +106,8 @@ def trained_model(recording: Path, site: Site, echo) -> Path:
     echo(f"training the shopkeeper model on {recording.name}")
     t0 = time.perf_counter()
     data = read_inputs([str(recording)], site, progress=False)
-    model = ShopkeeperModel(kind="improved", site=site.name, stops=data.stops).fit(data.rows)
+    model = ShopkeeperModel(kind="improved", site=site.name, stops=data.stops,
+                            products=site.products).fit(data.rows)
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     model.save(tmp, name="demo", inputs=[str(recording)])

@@ -172,7 +172,9 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
                             site=data.site.name if data.site is not None else None,
-                            stops=data.stops).fit(data.rows, progress=progress)
+                            stops=data.stops,
+                            products=data.site.products if data.site is not None else None
+                            ).fit(data.rows, progress=progress)
     t_fit = time.perf_counter() - t0 - t_read
     if folds:
         metrics = _cv(data.rows, [predictor], folds, progress)[predictor]

@@ -31,6 +31,7 @@ def site_option(default: str | None = DEFAULT_SITE, help: str = SITE_HELP
 
 def session_options(
     default_mode: str = "peer", *, site: bool = True, site_description: bool = False,
+    site_source: bool = False,
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Add -e/--connect, -l/--listen, --mode, --site, -c/--config and --cfg; pass ``settings``.
 
@@ -39,13 +40,14 @@ def session_options(
     gets the loaded :class:`~netrobot.shop.site.Site` as ``site`` (the layout, products and
     sensors it needs), read before any session opens so a bad file fails at once. Commands
     whose site comes from elsewhere (a simulation scenario names its site) pass
-    ``site=False`` and get no ``--site``."""
+    ``site=False`` and get no ``--site``. With ``site_source`` the command also gets the
+    ``--site`` value itself as ``site_source`` (to read the file again when it changes)."""
     return functools.partial(_decorate, default_mode=default_mode, with_site=site,
-                             site_description=site_description)
+                             site_description=site_description, site_source=site_source)
 
 
 def _decorate(func: Callable[..., Any], *, default_mode: str, with_site: bool,
-              site_description: bool) -> Callable[..., Any]:
+              site_description: bool, site_source: bool = False) -> Callable[..., Any]:
 
     @click.option(
         "-e",
@@ -93,6 +95,8 @@ def _decorate(func: Callable[..., Any], *, default_mode: str, with_site: bool,
         **kwargs: Any,
     ) -> Any:
         site = kwargs.pop("site") if with_site else DEFAULT_SITE
+        if site_source:
+            kwargs["site_source"] = site
         if site_description:
             kwargs["site"] = shop = load_site(site)
             name = shop.name

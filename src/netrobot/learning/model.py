@@ -55,6 +55,7 @@ from netrobot.learning.evaluation import (
     spatial_accuracy,
 )
 from netrobot.learning.features import TrialHistory
+from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.labelers import ClustererLabeler
 from netrobot.learning.labels import ResponseLabel, place_of, spatial_target
 from netrobot.learning.model_store import ModelError, StoredModel, load_model, save_model
@@ -150,6 +151,11 @@ class ShopkeeperModel:
     clusterer_params: dict[str, Any] | None = None
     predictor_params: dict[str, Any] | None = None
     """Keyword arguments of the predictor (e.g. ``groups`` of the improved one)."""
+    yield_s: float | None = None
+    """How long a customer stood still in silence before that was a yield in the training
+    rows (:mod:`~netrobot.learning.initiative`); the behaviour service raises yields after
+    as long. None: :data:`~netrobot.learning.initiative.YIELD_S` if the rows hold yields,
+    else no yields (rows built without them, models saved before them)."""
     products: Sequence[Product] | None = None
     """The product table of the training site: with it, :meth:`fit` learns where product
     facts go in the speech classes (:mod:`~netrobot.learning.slots`), and the robot states
@@ -188,6 +194,8 @@ class ShopkeeperModel:
         steps.update()
         steps.close()
         self.slots_ = None if self.products is None else self._fit_slots(rows)
+        if self.yield_s is None and any(r.customer_yield for r in rows):
+            self.yield_s = YIELD_S
         self.n_rows_ = len(rows)
         self.n_trials_ = len({r.trial for r in rows})
         self.n_classes_ = len(set(y))
@@ -232,7 +240,7 @@ class ShopkeeperModel:
 
     def use_products(self, products: Sequence[Product]) -> ShopkeeperModel:
         """State product facts from this table from now on (a reloaded site file's)."""
-        self.products = list(products)
+        self.products = products
         return self
 
     def say(self, speech_cluster: str, place: str) -> str:
@@ -360,6 +368,7 @@ class ShopkeeperModel:
                 "site": self.site,
                 "clusterer_params": self.clusterer_params,
                 "predictor_params": self.predictor_params,
+                "yield_s": self.yield_s,
                 "n_rows": self.n_rows_,
                 "n_trials": self.n_trials_,
                 "n_classes": self.n_classes_,
@@ -398,7 +407,8 @@ class ShopkeeperModel:
         self = cls(kind=kind, site=meta.get("site", meta.get("scenario")),
                    stops=None if stops_cfg is None else StopLocations.from_config(stops_cfg),
                    clusterer_params=meta.get("clusterer_params"),
-                   predictor_params=meta.get("predictor_params"))
+                   predictor_params=meta.get("predictor_params"),
+                   yield_s=meta.get("yield_s"))
         try:
             clusterer = UtteranceClusterer.from_arrays(config["clusterer"],
                                                        _prefixed(arrays, "clusterer"))

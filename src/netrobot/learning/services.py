@@ -42,7 +42,7 @@ import itertools
 import logging
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -80,10 +80,12 @@ from netrobot.messages import (
     MotionSegment,
     PersonTrack,
     RobotAction,
+    RobotState,
     SpeakerAssociation,
     UtteranceClusterAssignment,
 )
 from netrobot.service import Service
+from netrobot.shop.site import Product, load_site
 
 log = logging.getLogger(__name__)
 
@@ -482,6 +484,18 @@ class BehaviourService(ModelService):
     rows with **the robot's own actions as the shopkeeper responses**, since on the robot
     those are what followed. ``on_turn(row, prediction)`` (tools, tests) sees every row the
     model was asked about.
+
+    **Initiative**: a customer who stands still in silence for the model's ``yield_s`` is a
+    customer action too (a *yield*, :mod:`~netrobot.learning.initiative`), raised by the row
+    builder at a track sample; the robot's own speech (its state's ``speaking``) counts as
+    the shop side being heard, as a shopkeeper's utterance does in training. Models without
+    ``yield_s`` get no yields.
+
+    **Products**: the robot states product facts from the site's current product table
+    (:meth:`ShopkeeperModel.use_products`): with ``site_source`` (the site's name or file, as
+    ``--site`` gave it) the file is read again when it changed (one ``stat`` per action), so an
+    edited price is said without a restart; a site file that no longer loads keeps the last
+    good table (counted ``site_reload_failed``).
     """
 
     name = "behaviour"
@@ -490,13 +504,17 @@ class BehaviourService(ModelService):
                  robot_id: str = "robot-1", track_kind: str = "perception",
                  products: dict[str, tuple[float, float]] | None = None,
                  on_turn: Callable[[ActionPair, Prediction | None], None] | None = None,
-                 **kwargs: Any) -> None:
+                 site_source: str | Path | None = None, **kwargs: Any) -> None:
         super().__init__(session, model, **kwargs)
+        self.site_source = site_source
+        self._products = (None if self.site_description is None
+                          else self.site_description.products)
         self.robot_id = robot_id
         self.track_kind = track_kind
         self.on_turn = on_turn
         self.rows = OnlineRows(site_products(self, products), stops=self.stops,
-                               robot_id=robot_id, now_of=self.clock.latest)
+                               robot_id=robot_id, now_of=self.clock.latest,
+                               yield_s=None if model is None else model.yield_s)
         self.roles = self.rows.presence.roles
         self._actions = 0
         self.counters.track("interactions", lambda: self.rows.started)
@@ -505,9 +523,26 @@ class BehaviourService(ModelService):
     def subscribe(self) -> None:
         self._follow_tracks()
         self.follow(keys.kind_expr("speech", "utterance", site=self.site), self._on_utterance)
+        self.follow(keys.key("robot", "state", self.robot_id, site=self.site),
+                    self._on_robot_state)
 
     def on_model(self, model: ShopkeeperModel) -> None:
         self.rows.use_stops(model.stops)
+        self.rows.yields.yield_s = model.yield_s
+
+    def _on_robot_state(self, key: str, state: Any) -> None:
+        if self.expect(state, RobotState) and state.speaking:
+            self.rows.hear_shop_side(state.stamp_ns)
+
+    def current_products(self) -> Sequence[Product] | None:
+        """The product table as the site file says now (see the class docstring)."""
+        if self.site_source is not None:
+            try:
+                self._products = load_site(self.site_source).products
+            except ConfigError as exc:
+                self.counters.incr("site_reload_failed")
+                log.warning("%s: site %s not reloaded: %s", self.instance, self.site_source, exc)
+        return self._products
 
     def _on_role(self, key: str, sample: Any) -> None:
         if self.expect(sample, SpeakerAssociation):
@@ -553,6 +588,9 @@ class BehaviourService(ModelService):
             if self.on_turn is not None:
                 self.on_turn(row, None)
             return
+        products = self.current_products()
+        if products is not None and model.products is not products:
+            model.use_products(products)
         prediction = model.predict_next(inter.memory, row, prefix=inter.history)
         if self.on_turn is not None:
             self.on_turn(row, prediction)
