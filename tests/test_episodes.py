@@ -98,13 +98,15 @@ def test_rows_from_a_simulated_day(day, tmp_path):
                       "shopkeeper_from", "shopkeeper_to", "shopkeeper_location",
                       "out_shopkeeper_location", "out_shopkeeper_from", "out_shopkeeper_to"):
             assert label.match(getattr(r, field)), (field, r)
-        # a row is a customer motion or a customer utterance
-        assert (r.customer_from != NONE) != (r.customer_speech != NONE)
+        # a row is one customer action: a motion, an utterance or a yield (still, silent)
+        assert [r.customer_from != NONE, r.customer_speech != NONE,
+                r.customer_yield].count(True) == 1, r
     for trial in trials:
         mine = [r for r in rows if r.trial == trial]
         assert [r.index for r in mine] == list(range(len(mine)))
         assert [r.timestamp_s for r in mine] == sorted(r.timestamp_s for r in mine)
         assert mine[0].customer_from == "DOOR"  # every visit starts by walking in
+    assert any(r.customer_yield for r in rows)  # customers who stood at a camera in silence
     assert any(r.shopkeeper_speech == NONE for r in rows)  # no-response / walk-only rows
     assert any(r.shopkeeper_speech != NONE for r in rows)
     assert any(r.formation == "PRESENT_X" and r.formation_target != NONE for r in rows)

@@ -58,6 +58,7 @@ from netrobot.learning.formations import (
     Formation,
     FormationConfig,
 )
+from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles, nearest
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
@@ -292,7 +293,7 @@ def observe(episode: Episode, builder: OnlineRows) -> list[Action]:
             row = turn.row
             actions.append(Action(
                 episode.s(turn.stamp_ns), "customer",
-                "motion" if turn.trigger == "motion_start" else "speech",
+                "speech" if turn.trigger == "speech" else "motion",
                 turn.interaction.customer_track_id, from_=row.customer_from, to=row.customer_to,
                 text=row.customer_speech, turn=turn))
     builder.finish(builder.presence.now_ns)
@@ -416,13 +417,16 @@ def rows_from_episode(
     segment_params: dict[str, float] | None = None,
     merge_s: float = 5.0,
     settle_s: float = 1.5,
+    yield_s: float | None = YIELD_S,
 ) -> tuple[list[ActionPair], StopLocations]:
-    """The action-pair rows of an episode, and the stop model used (fitted here if None)."""
+    """The action-pair rows of an episode, and the stop model used (fitted here if None);
+    ``yield_s``: the builder's yield duration (None: rows without yields)."""
     segment_tracks(episode, **(segment_params or {}))
     if stops is None:
         stops = StopLocations(site.place_positions()).fit(stops_by_role(episode))
     builder = OnlineRows(site.product_positions(), stops=stops,
-                         formation_config=formation_config, segment_params=segment_params)
+                         formation_config=formation_config, segment_params=segment_params,
+                         yield_s=yield_s)
     actions = observe(episode, builder)
     actions += shopkeeper_speech(episode, builder.presence.roles)
     for track in episode.tracks.values():

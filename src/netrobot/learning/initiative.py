@@ -10,9 +10,12 @@ not. The predictor learns which from the data, like every other answer.
 
 :class:`YieldTimer` is the pure clock of that action (no I/O; time is sample stamps): a
 customer's quiet spell starts when their stop is confirmed (at the moment they slowed down)
-and starts over whenever anyone is heard or the shop side moves; once it has lasted
+and starts over whenever the shop side (or another customer) is heard; once it has lasted
 ``yield_s``, :meth:`YieldTimer.due` names the customer once, and the next yield needs a new
-spell. :class:`~netrobot.learning.online.OnlineRows` runs it, so training rows and the
+spell. Who acts has the floor: after the customer spoke, or once the shop side sets off
+walking, the spell waits until the shop side is heard (a recognised utterance arrives only
+when it is over, so a shopkeeper answering or walking over to offer help is not a customer
+yielding). :class:`~netrobot.learning.online.OnlineRows` runs it, so training rows and the
 behaviour service's rows get their yields from one code path.
 """
 
@@ -45,11 +48,19 @@ class YieldTimer:
 
     forget = moved
 
-    def heard(self, stamp_ns: int) -> None:
-        """Someone spoke, or the shop side moved, at ``stamp_ns``: every still customer's
-        quiet spell starts over."""
+    def heard(self, stamp_ns: int, *, speaker: int | None = None) -> None:
+        """Someone was heard at ``stamp_ns``: every still customer's quiet spell starts
+        over, except the speaker's own (a customer who spoke waits for the answer)."""
         for tid, since in self._still.items():
-            self._still[tid] = stamp_ns if since is None else max(since, stamp_ns)
+            if tid == speaker:
+                self._still[tid] = None
+            else:
+                self._still[tid] = stamp_ns if since is None else max(since, stamp_ns)
+
+    def suspend(self) -> None:
+        """The shop side set off walking: no one yields until it is heard."""
+        for tid in self._still:
+            self._still[tid] = None
 
     def due(self, now_ns: int) -> list[int]:
         """The customers whose quiet spell has lasted ``yield_s`` at ``now_ns``, each once."""

@@ -511,14 +511,15 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
                 stops: StopLocations | None = None, progress: bool = False,
-                on_damage: FileDamageHandler | None = None) -> TrainingData:
+                on_damage: FileDamageHandler | None = None,
+                yield_s: float | None = YIELD_S) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
     ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
     ``site`` (a site, a shipped site's name or a site file) names the stop locations;
     ``on_damage``: skip damaged chunks of recordings and report them to it (else they
-    raise)."""
+    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows).
     from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
@@ -546,7 +547,7 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
         if kind == "csv":
             rows += read_interactions_csv(fs[0])
             continue
-        got, _ = rows_from_episode(episodes[g], shop, stops=stops)
+        got, _ = rows_from_episode(episodes[g], shop, stops=stops, yield_s=yield_s)
         if n_mcap > 1:
             got = [msgspec.structs.replace(r, trial=f"{g}:{r.trial}") for r in got]
         rows += got

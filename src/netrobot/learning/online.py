@@ -13,7 +13,7 @@ arrival order (no I/O, no clock: time is the samples' ``stamp_ns``) and returns 
 * an **utterance** of a customer (the track it is associated with, else the customer nearest
   the shopkeeper side);
 * a **yield**: a customer who has stood still for ``yield_s`` with nobody speaking and the
-  shop side not moving (:class:`~netrobot.learning.initiative.YieldTimer`), the cue a
+  shop side not acting (:class:`~netrobot.learning.initiative.YieldTimer`), the cue a
   proactive shopkeeper answers; checked at every track sample. What the shop side says is
   heard from utterances or, for the robot itself, :meth:`OnlineRows.hear_shop_side`.
 
@@ -353,14 +353,16 @@ class OnlineRows:
     def see_utterance(self, utt: AsrUtterance) -> CustomerTurn | None:
         """A customer's utterance (its speaker's role, else its track's), as a turn of the
         customer it is from: its track, else the one nearest the shopkeeper side. Anyone's
-        utterance ends every customer's quiet spell."""
-        self.yields.heard(utt.stamp_ns)
+        utterance starts every still customer's quiet spell over (the speaker's waits for an
+        answer)."""
         role = utt.speaker_role
         if role == "unknown" and utt.track_id is not None:
             role = self.presence.roles.of(utt.track_id)
         if role != "customer":
+            self.yields.heard(utt.stamp_ns)
             return None
         tid = utt.track_id if utt.track_id in self.interactions else self._anonymous_speaker()
+        self.yields.heard(utt.stamp_ns, speaker=tid)
         if tid is None:
             return None
         return self._turn(tid, utt.stamp_ns, "speech", text=utt.text.strip() or NONE)
@@ -416,7 +418,8 @@ class OnlineRows:
         for event in walker.segmenter.step(_s(track.stamp_ns), track.x, track.y):
             closed = event.closed
             if not customer:
-                self.yields.heard(track.stamp_ns)  # the shop side moved: no one is quiet
+                if event.kind == "motion_start":
+                    self.yields.suspend()  # the shop side acts: the floor is theirs
             elif event.kind == "stop" and closed is not None:
                 self.yields.still(tid, min(int(closed.end_s * 1e9), track.stamp_ns))
             else:
