@@ -19,9 +19,12 @@ on each, and each held-out interaction is replayed causally, turn by turn
 - ``initiative_precision`` / ``initiative_recall``: robot-initiated acts within ``--window``
   (2 s) of a shopkeeper initiative with the same target, one to one.
 - ``false_initiatives_per_interaction``: robot-initiated acts of the model trained and tested
-  with the passive shopkeeper that match none of that shopkeeper's (who offers help only
-  when called, and introduces a product only after being asked or on following a customer
-  to it), per held-out interaction.
+  with the passive shopkeeper towards a customer who has not said a word yet in the
+  interaction (the passive shopkeeper waits to be called; once called it follows the
+  customer and may introduce the next product unasked, which is not a false initiative),
+  per held-out interaction. ``passive_unmatched_per_interaction``: every robot-initiated
+  act there that matches none of the passive shopkeeper's own (a stricter figure: an
+  introduction the shopkeeper happened not to make counts).
 - Baseline in the same run (``baseline_*``): the same model and data without yield actions
   (rows built with ``yield_s=None``), the robot as it was.
 
@@ -68,20 +71,24 @@ def trial_start_ns(trial: str) -> int:
 
 
 def robot_initiatives(rows: list[ActionPair], predictions: list[Prediction]
-                      ) -> list[tuple[int, str]]:
-    """(stamp ns, product) of every robot-initiated act (module docstring): speech and a
-    presented product, predicted where the customer's last action (a yield aside, which is
-    being still, not acting) was a walk, as for the shopkeeper's."""
+                      ) -> list[tuple[int, str, bool]]:
+    """(stamp ns, product, uncalled) of every robot-initiated act (module docstring): speech
+    and a presented product, predicted where the customer's last action (a yield aside,
+    which is being still, not acting) was a walk, as for the shopkeeper's; ``uncalled``:
+    the customer had not said a word yet in the interaction."""
     out = []
     last: dict[str, ActionPair] = {}
+    spoke: set[str] = set()
     for row, p in zip(rows, predictions, strict=True):
         if not row.customer_yield:
             last[row.trial] = row
         before = last.get(row.trial)
         if before is None or before.customer_speech != NONE:
+            spoke.add(row.trial)
             continue  # the customer spoke last: an answer, not an initiative
         if p.utterance and p.formation == "PRESENT_X":
-            out.append((trial_start_ns(row.trial) + int(row.timestamp_s * 1e9), p.target))
+            out.append((trial_start_ns(row.trial) + int(row.timestamp_s * 1e9), p.target,
+                        row.trial not in spoke))
     return out
 
 
@@ -114,7 +121,7 @@ def shopkeeper_initiatives(path: Path) -> list[tuple[int, str]]:
     return out
 
 
-def match(robot: list[tuple[int, str]], truth: list[tuple[int, str]], window_s: float
+def match(robot: list[tuple[int, str, bool]], truth: list[tuple[int, str]], window_s: float
           ) -> int:
     """Pairs (one to one, nearest first) of a robot act and a shopkeeper initiative with the
     same target within ``window_s``."""
@@ -164,6 +171,7 @@ def run(style: str, tmp: Path, args: argparse.Namespace) -> dict[str, object]:
         out[f"{name}robot_initiatives"] = len(robot)
         out[f"{name}matched"] = matched
         out[f"{name}unmatched"] = len(robot) - matched
+        out[f"{name}uncalled"] = sum(r[2] for r in robot)
         out[f"{name}yield_rows"] = sum(r.customer_yield for r in held_out)
     out["shopkeeper_initiatives"] = len(truth)
     return out
@@ -191,13 +199,14 @@ def main(argv: list[str] | None = None) -> None:
         "window_s": args.window, "yield_s": args.yield_s,
         "initiative_precision": ratio(pro["matched"], pro["robot_initiatives"]),
         "initiative_recall": ratio(pro["matched"], pro["shopkeeper_initiatives"]),
-        "false_initiatives_per_interaction": ratio(pas["unmatched"], args.test),
+        "false_initiatives_per_interaction": ratio(pas["uncalled"], args.test),
+        "passive_unmatched_per_interaction": ratio(pas["unmatched"], args.test),
         "baseline_initiative_precision": ratio(pro["baseline_matched"],
                                                pro["baseline_robot_initiatives"]),
         "baseline_initiative_recall": ratio(pro["baseline_matched"],
                                             pro["shopkeeper_initiatives"]),
         "baseline_false_initiatives_per_interaction": ratio(
-            pas["baseline_unmatched"], args.test),
+            pas["baseline_uncalled"], args.test),
         "proactive": pro, "passive": pas,
         "wall_s": round(time.perf_counter() - started, 1),
     }
