@@ -37,10 +37,12 @@ class YieldTimer:
         self.yield_s = yield_s
         self._still: dict[int, int | None] = {}
         """Customer track -> since when it has been quiet (ns); None: yielded this spell."""
+        self._heard_ns = 0
 
     def still(self, track_id: int, since_ns: int) -> None:
-        """A customer's stop was confirmed; they stand still since ``since_ns``."""
-        self._still[track_id] = since_ns
+        """A customer's stop was confirmed; they stand still since ``since_ns`` (the spell
+        starts then, or when anyone was last heard if that was later)."""
+        self._still[track_id] = max(since_ns, self._heard_ns)
 
     def moved(self, track_id: int) -> None:
         """A customer walks (or left): no yield while they do."""
@@ -51,6 +53,7 @@ class YieldTimer:
     def heard(self, stamp_ns: int, *, speaker: int | None = None) -> None:
         """Someone was heard at ``stamp_ns``: every still customer's quiet spell starts
         over, except the speaker's own (a customer who spoke waits for the answer)."""
+        self._heard_ns = max(self._heard_ns, stamp_ns)
         for tid, since in self._still.items():
             if tid == speaker:
                 self._still[tid] = None
