@@ -10,6 +10,7 @@ so a wrong answer is the loop's fault, not a misheard question.
 
 import math
 
+import msgspec
 import pytest
 
 from netrobot.demo.closed_loop import closed_loop
@@ -31,7 +32,8 @@ def model(tmp_path_factory):
     [recording] = simulate_to_mcap(SHOP, path, interactions=50, seed=11,
                                    progress=False).paths
     data = read_inputs([str(recording)], SHOP.site, progress=False)
-    return ShopkeeperModel(kind="improved", site=SHOP.site.name, stops=data.stops).fit(data.rows)
+    return ShopkeeperModel(kind="improved", site=SHOP.site.name, stops=data.stops,
+                           products=SHOP.site.products).fit(data.rows)
 
 
 def _run(zenoh_peers, model, plans, seed=0):
@@ -175,3 +177,55 @@ def test_the_ceiling_sensors_see_the_robot_body():
     for _, track in tracks:
         assert (track.role, track.agent_id) == ("robot", "robot-1")
         assert (round(track.x, 3), round(track.y, 3)) == (3.0, 1.0)
+
+
+def _offers(loop):
+    offers = [o.lower() for o in SHOP.dialogue.offers_help]
+    return [(t, text) for t, _, text in loop.world.hearing.said
+            if any(o in text.lower() for o in offers)]
+
+
+def test_robot_approaches_a_customer_who_browses_in_silence_and_offers_help_once(
+        zenoh_peers, model):
+    # the customer walks to the Sony and looks at it without a word (and asks nothing)
+    plans = [CustomerPlan((Visit("sony", browse_s=8.0),), farewell=False)]
+    loop = _run(zenoh_peers, model, plans, seed=5)
+    world = loop.world
+    yields = [s for s in loop.transcript.scenes if "in silence" in (s.customer_motion or "")]
+    assert yields, "no yield raised for the silent customer"
+    offers = _offers(loop)
+    assert len(offers) == 1, f"offers {offers}; the robot said {world.hearing.said}"
+    # it came over: beside the Sony once it offered help
+    t_offer = offers[0][0]
+    frame = min(world.frames, key=lambda f: abs(f.t_s - (t_offer + 3.0)))
+    robot = next(p for p in frame.people if p.id == world.robot.id)
+    display = next(d for d in SHOP.site.displays if d.product == "sony")
+    assert math.dist((robot.x, robot.y), (display.viewpoint.x, display.viewpoint.y)) < 1.5
+    assert [e.intent for e in world.exchanges] == ["accept"]  # the customer took the offer
+
+
+def test_robot_states_a_price_changed_in_the_site_file_while_it_runs(
+        zenoh_peers, model, tmp_path):
+    from helpers import wait_until
+
+    from netrobot.shop.site import write_site
+
+    site_file = write_site(SHOP.site, tmp_path / "camera-shop.yaml")
+    sony = SHOP.site.product("sony")
+    old, new = sony.attributes["price"], "599 dollars"
+    plans = [CustomerPlan((Visit("sony", ("ask_price",)),), farewell=False),
+             CustomerPlan((Visit("sony", ("ask_price",)),), farewell=False)]
+    with closed_loop(zenoh_peers(3, site=SHOP.site.name), SHOP, model, plans, speed=SPEED,
+                     site_source=site_file) as loop:
+        world = loop.world
+        wait_until(lambda: any(e.intent == "ask_price" for e in world.exchanges), timeout=120,
+                   what="the first customer's question")
+        edited = msgspec.structs.replace(SHOP.site, products=[
+            msgspec.structs.replace(p, attributes={**p.attributes, "price": new})
+            if p.id == "sony" else p for p in SHOP.site.products])
+        site_file.unlink()
+        write_site(edited, site_file)
+        assert world.wait_finished(240), "the customers did not finish"
+    first, second = [e for e in world.exchanges if e.intent == "ask_price"]
+    assert first.robot_replies and old in first.robot_replies[0], first
+    assert second.robot_replies and new in second.robot_replies[0], second

@@ -18,6 +18,7 @@ import contextlib
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import zenoh
 
@@ -57,16 +58,20 @@ class ClosedLoop:
 def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
                 model: ShopkeeperModel | None, plans: Sequence[CustomerPlan], *,
                 speed: float = 4.0, seed: int = 0, robot_id: str = ROBOT_ID,
-                track_kind: str = "truth", **world_kwargs: object) -> Iterator[ClosedLoop]:
+                track_kind: str = "truth", site_source: str | Path | None = None,
+                **world_kwargs: object) -> Iterator[ClosedLoop]:
     """Every piece of the loop on ``sessions`` (one is enough; three spread them: world,
-    robot, learned services), started; stopped on exit."""
+    robot, learned services), started; stopped on exit. ``site_source``: the site file the
+    behaviour service reads its product table from while it runs (default: the
+    scenario's site as given)."""
     s_world, s_robot, s_learn = (list(sessions) * 3)[:3]
     site = scenario.site
     timeline = {"site": site, "clock": ServiceClock(speed=speed)}  # the simulated shop's
     services: list[Service] = [
         SegmentationService(s_learn, model, track_kind=track_kind, **timeline),
         FormationService(s_learn, model, track_kind=track_kind, **timeline),
-        BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind, **timeline),
+        BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind,
+                         site_source=site_source, **timeline),
     ]
     robot = make_robot(s_robot, site, model, robot_id=robot_id, speed=speed)
     world = RobotWorld(s_world, scenario, plans, robot_id=robot_id, seed=seed, speed=speed,

@@ -63,6 +63,8 @@ class Transcript:
         motion = None
         if action.trigger == "motion_start":
             motion = f"walks from {_place(action.location)}"
+        elif action.trigger == "yield":
+            motion = f"stands at {_place(action.location)} in silence"
         with self._lock:
             scene = Scene(self._t(action.stamp_ns), action.speech_text, motion,
                           action_id=action.action_id)
