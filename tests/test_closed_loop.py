@@ -14,6 +14,7 @@ import msgspec
 import pytest
 
 from netrobot.demo.closed_loop import closed_loop
+from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.model import ShopkeeperModel, read_inputs
 from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.robot_customer import CustomerPlan, Visit
@@ -27,13 +28,28 @@ SHOP = load_scenario("camera-shop").narrowed(INTENTS)
 
 
 @pytest.fixture(scope="module")
-def model(tmp_path_factory):
+def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("closed-loop") / "train.mcap"
     [recording] = simulate_to_mcap(SHOP, path, interactions=50, seed=11,
                                    progress=False).paths
-    data = read_inputs([str(recording)], SHOP.site, progress=False)
+    return recording
+
+
+def _train(recording, yield_s=None):
+    data = read_inputs([str(recording)], SHOP.site, progress=False, yield_s=yield_s)
     return ShopkeeperModel(kind="improved", site=SHOP.site.name, stops=data.stops,
-                           products=SHOP.site.products).fit(data.rows)
+                           products=SHOP.site.products, yield_s=yield_s).fit(data.rows)
+
+
+@pytest.fixture(scope="module")
+def model(recording):
+    return _train(recording)
+
+
+@pytest.fixture(scope="module")
+def proactive_model(recording):
+    """Trained with the customer's yield as an action: takes the initiative."""
+    return _train(recording, yield_s=YIELD_S)
 
 
 def _run(zenoh_peers, model, plans, seed=0):
@@ -186,10 +202,10 @@ def _offers(loop):
 
 
 def test_robot_approaches_a_customer_who_browses_in_silence_and_offers_help_once(
-        zenoh_peers, model):
+        zenoh_peers, proactive_model):
     # the customer walks to the Sony and looks at it without a word (and asks nothing)
     plans = [CustomerPlan((Visit("sony", browse_s=8.0),), farewell=False)]
-    loop = _run(zenoh_peers, model, plans, seed=5)
+    loop = _run(zenoh_peers, proactive_model, plans, seed=5)
     world = loop.world
     yields = [s for s in loop.transcript.scenes if "in silence" in (s.customer_motion or "")]
     assert yields, "no yield raised for the silent customer"

@@ -106,7 +106,6 @@ def test_rows_from_a_simulated_day(day, tmp_path):
         assert [r.index for r in mine] == list(range(len(mine)))
         assert [r.timestamp_s for r in mine] == sorted(r.timestamp_s for r in mine)
         assert mine[0].customer_from == "DOOR"  # every visit starts by walking in
-    assert any(r.customer_yield for r in rows)  # customers who stood at a camera in silence
     assert any(r.shopkeeper_speech == NONE for r in rows)  # no-response / walk-only rows
     assert any(r.shopkeeper_speech != NONE for r in rows)
     assert any(r.formation == "PRESENT_X" and r.formation_target != NONE for r in rows)

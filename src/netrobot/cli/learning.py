@@ -44,11 +44,11 @@ def _clean(value: Any) -> Any:
 
 
 def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None,
-          damage: DamageLog | None = None):
+          damage: DamageLog | None = None, yield_s: float | None = None):
     from netrobot.learning.model import InputError, read_inputs
 
     data = read_inputs(inputs, site, stops=stops, progress=progress,  # InputError: one line
-                       on_damage=damage)
+                       on_damage=damage, yield_s=yield_s)
     if not data.rows:
         raise InputError(f"no action pairs in {', '.join(inputs)}")
     return data
@@ -153,10 +153,16 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
               help="Also cross-validate (by trial) with this many folds; the manifest's "
                    "metrics are then CV metrics instead of training-set ones.")
 @click.option("--name", help="Model name in the manifest (default: the directory name).")
+@click.option("--yield-s", type=click.FloatRange(min=0.1, max=60.0), default=None,
+              metavar="SECONDS",
+              help="Learn the customer's yield: a customer standing still in silence this "
+                   "long is a customer action the robot may answer (takes the initiative "
+                   "as the recorded shopkeeper did); 1.0 is a good value. Default: no yields.")
 @_progress
 @skip_damaged_option
 def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, folds: int,
-          name: str | None, progress: bool, damage: DamageLog | None) -> None:
+          name: str | None, yield_s: float | None, progress: bool,
+          damage: DamageLog | None) -> None:
     """Train a shopkeeper model from recordings (.mcap, directories) and/or dataset CSVs.
 
     Writes a versioned model directory: manifest.json (inputs with SHA-256, parameters,
@@ -168,11 +174,11 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
     if folds < 0 or folds == 1:
         raise click.UsageError("--folds must be 0 (no cross-validation) or at least 2")
     t0 = time.perf_counter()
-    data = _read(inputs, site, progress, damage=damage)
+    data = _read(inputs, site, progress, damage=damage, yield_s=yield_s)
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
                             site=data.site.name if data.site is not None else None,
-                            stops=data.stops,
+                            stops=data.stops, yield_s=yield_s,
                             products=data.site.products if data.site is not None else None
                             ).fit(data.rows, progress=progress)
     t_fit = time.perf_counter() - t0 - t_read
@@ -265,7 +271,7 @@ def predict(model_dir: Path, input_path: Path, output: Path, site: str | None) -
 
     model = ShopkeeperModel.load(model_dir)
     data = _read((str(input_path),), site or model.site or DEFAULT_SITE, False,
-                 stops=model.stops)
+                 stops=model.stops, yield_s=model.yield_s)
     predictions = model.predict_trial(data.rows)
     lines = b"".join(
         orjson.dumps({"row": i, "trial": r.trial, "formation": p.formation,

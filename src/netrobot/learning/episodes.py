@@ -58,7 +58,6 @@ from netrobot.learning.formations import (
     Formation,
     FormationConfig,
 )
-from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles, nearest
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
@@ -319,6 +318,10 @@ def _trial_for(action: Action, trials: Sequence[Trial]) -> Trial | None:
     return next((tr for tr in trials if tr.contains(action.t_s)), None)
 
 
+def _is_yield(action: Action) -> bool:
+    return action.turn is not None and action.turn.trigger == "yield"
+
+
 def pair_actions(
     actions: Sequence[Action],
     trials: Sequence[Trial],
@@ -328,7 +331,9 @@ def pair_actions(
 ) -> list[tuple[Trial, Action, list[Action], float | None]]:
     """(trial, customer action, its response, when the next action after them happens) for
     every customer action in a trial; the response is empty (no response) or one or two
-    shopkeeper actions (see module docs); the time is None at the end of the trial."""
+    shopkeeper actions (see module docs); the time (past any yields: standing still moves
+    no one, so the formation a response reached is read before the next real action) is
+    None at the end of the trial."""
     order = sorted(actions, key=lambda a: (a.t_s + (together_s if a.role == "shopkeeper"
                                                     else 0.0), a.role != "customer"))
     out = []
@@ -351,6 +356,8 @@ def pair_actions(
                     break
             response.append(nxt)
             j += 1
+        while j < len(order) and _is_yield(order[j]):
+            j += 1  # standing still changes no formation: look past it
         next_t = order[j].t_s if j < len(order) and trial.contains(order[j].t_s) else None
         out.append((trial, act, response, next_t))
     return out
@@ -417,7 +424,7 @@ def rows_from_episode(
     segment_params: dict[str, float] | None = None,
     merge_s: float = 5.0,
     settle_s: float = 1.5,
-    yield_s: float | None = YIELD_S,
+    yield_s: float | None = None,
 ) -> tuple[list[ActionPair], StopLocations]:
     """The action-pair rows of an episode, and the stop model used (fitted here if None);
     ``yield_s``: the builder's yield duration (None: rows without yields)."""

@@ -162,6 +162,12 @@ def _turn_bucket(n: int) -> str:
     return str(n) if n < 3 else ("3-5" if n < 6 else "6+")
 
 
+def _action_kind(row: ActionPair) -> str:
+    if row.customer_yield:
+        return "yield"
+    return "speech" if row.customer_speech != NONE else "walk"
+
+
 class TrialHistory:
     """What the robot remembers of one interaction, updated after each completed turn.
 
@@ -179,6 +185,9 @@ class TrialHistory:
         self.declined = False
         self.declined_after_offer = False
         self.thanked = False
+        self.actions: tuple[str, ...] = ()
+        """The kinds of the last customer actions (``walk``, ``speech``, ``yield``), newest
+        last: the action sequence as input (Liu et al. 2018)."""
 
     def update(self, row: ActionPair) -> None:
         """Fold in a finished turn: the customer action and the shopkeeper response to it."""
@@ -193,6 +202,9 @@ class TrialHistory:
             self.shopkeeper_turns += 1
             self.greeted = self.greeted or bool(GREETING.search(shopkeeper))
             self.offered_help = self.offered_help or bool(OFFER_HELP.search(shopkeeper))
+        self.actions = (*self.actions[-1:], _action_kind(row))
+        if row.customer_yield and not shopkeeper and row.out_shopkeeper_to == NONE:
+            return  # a silence nobody answered: the previous turn is still the last exchange
         self.turns += 1
         self.previous = row
 
@@ -217,6 +229,8 @@ class TrialHistory:
                 HISTORY: frozenset(flags),
             }
         flags.add(f"prev_out_formation={prev.out_formation}:{prev.out_formation_target}")
+        if any(a == "yield" for a in self.actions):  # rows without yields keep their terms
+            flags.add("last_actions=" + ">".join(self.actions))
         return {
             PREV_SHOPKEEPER_SPEECH: speech_terms(prev.shopkeeper_speech),
             PREV_CUSTOMER_SPEECH: speech_terms(prev.customer_speech),

@@ -12,11 +12,12 @@ not. The predictor learns which from the data, like every other answer.
 customer's quiet spell starts when their stop is confirmed (at the moment they slowed down)
 and starts over whenever the shop side (or another customer) is heard; once it has lasted
 ``yield_s``, :meth:`YieldTimer.due` names the customer once, and the next yield needs a new
-spell. Who acts has the floor: after the customer spoke, or once the shop side sets off
-walking, the spell waits until the shop side is heard (a recognised utterance arrives only
-when it is over, so a shopkeeper answering or walking over to offer help is not a customer
-yielding). :class:`~netrobot.learning.online.OnlineRows` runs it, so training rows and the
-behaviour service's rows get their yields from one code path.
+spell. Who acts has the floor: after the customer spoke the spell waits until the shop side
+is heard, and once the shop side sets off walking (over to offer help, following the
+customer) it waits until the shop side is heard (a recognised utterance arrives only when it
+is over, so a shopkeeper answering or walking over to speak is not a customer yielding).
+:class:`~netrobot.learning.online.OnlineRows` runs it, so training rows and the behaviour
+service's rows get their yields from one code path.
 """
 
 from __future__ import annotations
@@ -38,11 +39,13 @@ class YieldTimer:
         self._still: dict[int, int | None] = {}
         """Customer track -> since when it has been quiet (ns); None: yielded this spell."""
         self._heard_ns = 0
+        self._shop_walking = False
 
     def still(self, track_id: int, since_ns: int) -> None:
         """A customer's stop was confirmed; they stand still since ``since_ns`` (the spell
-        starts then, or when anyone was last heard if that was later)."""
-        self._still[track_id] = max(since_ns, self._heard_ns)
+        starts then, or when anyone was last heard if that was later; not while the shop
+        side walks)."""
+        self._still[track_id] = None if self._shop_walking else max(since_ns, self._heard_ns)
 
     def moved(self, track_id: int) -> None:
         """A customer walks (or left): no yield while they do."""
@@ -54,16 +57,24 @@ class YieldTimer:
         """Someone was heard at ``stamp_ns``: every still customer's quiet spell starts
         over, except the speaker's own (a customer who spoke waits for the answer)."""
         self._heard_ns = max(self._heard_ns, stamp_ns)
+        self._shop_walking = False
         for tid, since in self._still.items():
             if tid == speaker:
                 self._still[tid] = None
             else:
                 self._still[tid] = stamp_ns if since is None else max(since, stamp_ns)
 
-    def suspend(self) -> None:
-        """The shop side set off walking: no one yields until it is heard."""
+    def shop_walks(self) -> None:
+        """The shop side set off walking: no one yields until it stops or is heard."""
+        self._shop_walking = True
         for tid in self._still:
             self._still[tid] = None
+
+    def shop_stops(self) -> None:
+        """The shop side stopped walking: customers who stop from now on may yield; those
+        who stood while it walked over wait until it is heard (it came to say something,
+        and its words are heard only once said)."""
+        self._shop_walking = False
 
     def due(self, now_ns: int) -> list[int]:
         """The customers whose quiet spell has lasted ``yield_s`` at ``now_ns``, each once."""

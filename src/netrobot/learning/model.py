@@ -403,12 +403,16 @@ class ShopkeeperModel:
         kind = meta.get("predictor")
         if kind not in PREDICTORS:
             raise ModelError(f"unknown predictor {kind!r} in model")
+        yield_s = meta.get("yield_s")
+        if yield_s is not None and (isinstance(yield_s, bool) or not isinstance(
+                yield_s, int | float) or not 0 < yield_s < 3600):
+            raise ModelError(f"shopkeeper model yield_s {yield_s!r} is not seconds")
         stops_cfg = config.get("stops")
         self = cls(kind=kind, site=meta.get("site", meta.get("scenario")),
                    stops=None if stops_cfg is None else StopLocations.from_config(stops_cfg),
                    clusterer_params=meta.get("clusterer_params"),
                    predictor_params=meta.get("predictor_params"),
-                   yield_s=meta.get("yield_s"))
+                   yield_s=None if yield_s is None else float(yield_s))
         try:
             clusterer = UtteranceClusterer.from_arrays(config["clusterer"],
                                                        _prefixed(arrays, "clusterer"))
@@ -512,7 +516,7 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
                 stops: StopLocations | None = None, progress: bool = False,
                 on_damage: FileDamageHandler | None = None,
-                yield_s: float | None = YIELD_S) -> TrainingData:
+                yield_s: float | None = None) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial

@@ -304,9 +304,10 @@ class OnlineRows:
                  formation_config: FormationConfig | None = None,
                  segment_params: Mapping[str, float] | None = None,
                  now_of: Callable[[int, int], int] = max,
-                 yield_s: float | None = YIELD_S) -> None:
+                 yield_s: float | None = None) -> None:
         """``yield_s``: how long a customer stands still in silence before that is a yield
-        (None: no yields, as models trained before them expect)."""
+        (:data:`~netrobot.learning.initiative.YIELD_S` is a good value; None: no yields, as
+        models trained without them expect)."""
         self.stops = stops
         self.yields = YieldTimer(yield_s)
         self.segment_params = dict(segment_params or {})
@@ -368,9 +369,10 @@ class OnlineRows:
         return self._turn(tid, utt.stamp_ns, "speech", text=utt.text.strip() or NONE)
 
     def hear_shop_side(self, stamp_ns: int) -> None:
-        """The shop side is speaking at ``stamp_ns`` (the robot's own speech, which reaches
-        no phone): no customer is quiet then."""
-        self.yields.heard(stamp_ns)
+        """The shop side is speaking (the robot's own speech, which reaches no phone), said
+        by a sample stamped ``stamp_ns`` by another clock: no customer is quiet now, at the
+        newest track time if that is later."""
+        self.yields.heard(max(stamp_ns, self.presence.now_ns))
 
     def finish(self, end_ns: int) -> None:
         """End every open interaction (the end of a recording)."""
@@ -417,9 +419,11 @@ class OnlineRows:
         customer = self.presence.is_customer(tid)
         for event in walker.segmenter.step(_s(track.stamp_ns), track.x, track.y):
             closed = event.closed
-            if not customer:
+            if not customer:  # the shop side acts: the floor is theirs while it walks
                 if event.kind == "motion_start":
-                    self.yields.suspend()  # the shop side acts: the floor is theirs
+                    self.yields.shop_walks()
+                else:
+                    self.yields.shop_stops()
             elif event.kind == "stop" and closed is not None:
                 self.yields.still(tid, min(int(closed.end_s * 1e9), track.stamp_ns))
             else:
