@@ -1,6 +1,8 @@
 """Product facts learned from data: where a value goes in an utterance (found by approximate
 matching, misrecognitions included), filled from the product table as it is now."""
 
+import os
+
 import msgspec
 import pytest
 
@@ -107,3 +109,24 @@ def test_the_model_states_the_current_price_without_retraining(tmp_path):
     assert plain.slots_ is None
     assert plain.predict_next(TrialHistory(), ask).utterance == "it's 650 dollars"
     assert NONE not in model.predict_next(TrialHistory(), ask).utterance
+
+
+def test_the_behaviour_service_reads_an_edited_site_file_and_keeps_the_last_good_one(
+        zenoh_peers, tmp_path):
+    from netrobot.learning.services import BehaviourService
+    from netrobot.shop.site import write_site
+
+    path = write_site(SITE, tmp_path / "shop.yaml")
+    [session] = zenoh_peers(1, site=SITE.name)
+    service = BehaviourService(session, None, site=load_site(path), site_source=path)
+    assert service.current_products()[0].attributes["price"] == "650 dollars"
+    edited = msgspec.structs.replace(SITE, products=[changed(SONY, price="599 dollars"),
+                                                     *SITE.products[1:]])
+    path.unlink()
+    write_site(edited, path)
+    os.utime(path, ns=(1, 10**18))  # a distinct mtime whatever the clock's granularity
+    assert service.current_products()[0].attributes["price"] == "599 dollars"
+    path.write_text("name: [not, a, site")  # a broken edit: the last good table stays
+    os.utime(path, ns=(1, 2 * 10**18))
+    assert service.current_products()[0].attributes["price"] == "599 dollars"
+    assert service.counters.snapshot().get("site_reload_failed") == 1
