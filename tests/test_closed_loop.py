@@ -211,12 +211,16 @@ def test_robot_approaches_a_customer_who_browses_in_silence_and_offers_help_once
     assert yields, "no yield raised for the silent customer"
     offers = _offers(loop)
     assert len(offers) == 1, f"offers {offers}; the robot said {world.hearing.said}"
-    # it came over: beside the Sony once it offered help
+    # it came over to present the Sony (speaking as it sets off, as the robot does): beside
+    # it within seconds of offering help
+    assert any(s.formation == "present_object" and "SONY" in (s.robot_motion or "")
+               for s in yields)
     t_offer = offers[0][0]
-    frame = min(world.frames, key=lambda f: abs(f.t_s - (t_offer + 3.0)))
-    robot = next(p for p in frame.people if p.id == world.robot.id)
     display = next(d for d in SHOP.site.displays if d.product == "sony")
-    assert math.dist((robot.x, robot.y), (display.viewpoint.x, display.viewpoint.y)) < 1.5
+    gaps = [math.dist((p.x, p.y), (display.viewpoint.x, display.viewpoint.y))
+            for f in world.frames if t_offer <= f.t_s <= t_offer + 8.0
+            for p in f.people if p.id == world.robot.id]
+    assert gaps and min(gaps) < 1.5, f"the robot stayed {min(gaps, default=None)} m away"
     assert [e.intent for e in world.exchanges] == ["accept"]  # the customer took the offer
 
 

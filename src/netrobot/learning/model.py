@@ -177,7 +177,13 @@ class ShopkeeperModel:
         steps = tqdm(total=3, desc="training", unit="step", disable=not progress)
         steps.set_postfix_str("clustering speech")
         self.labeler_ = make_labeler(**(self.clusterer_params or {})).fit(self._abstracted(rows))
-        if self.products is not None:
+        self.abstracted_ = self.products is not None
+        if self.abstracted_ and all(t == NONE for t in self.labeler_.utterances_.values()):
+            # too few utterances per fact to make a class of any (a dozen interactions):
+            # cluster the words as said, as without a product table
+            self.labeler_ = make_labeler(**(self.clusterer_params or {})).fit(rows)
+            self.abstracted_ = False
+        if self.abstracted_:
             self._say_as_said(rows)
         steps.update()
         steps.set_postfix_str("labelling")
@@ -206,7 +212,7 @@ class ShopkeeperModel:
         """With a product table, the rows with the product values in the shopkeeper's speech
         replaced by slot words (:func:`~netrobot.learning.slots.abstracted`), which is what
         speech is clustered on: a class is what is said, whichever product it is about."""
-        if self.products is None:
+        if self.products is None or not getattr(self, "abstracted_", True):
             return list(rows)
         said = [r for r in rows if r.shopkeeper_speech != NONE]
         places = [place_of(ResponseLabel(NONE, *spatial_target(r))) for r in said]
@@ -383,6 +389,7 @@ class ShopkeeperModel:
             "products": None if self.products is None else msgspec.to_builtins(
                 list(self.products)),
             "slots": None if getattr(self, "slots_", None) is None else self.slots_.to_config(),
+            "abstracted": getattr(self, "abstracted_", False),
         }
 
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -434,6 +441,7 @@ class ShopkeeperModel:
                              else msgspec.convert(products, list[Product]))
             slots = config.get("slots")
             self.slots_ = None if slots is None else ProductSlots.from_config(slots)
+            self.abstracted_ = bool(config.get("abstracted", False))
         except (KeyError, ValueError, TypeError, msgspec.ValidationError) as exc:
             raise ModelError(f"inconsistent shopkeeper model: {exc}") from exc
         self.n_rows_ = int(meta.get("n_rows", 0))
