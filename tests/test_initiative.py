@@ -62,11 +62,12 @@ def test_timer_yields_once_per_quiet_spell():
     timer.heard(at(23.0))
     timer.shop_walks()  # the shopkeeper sets off walking over
     assert timer.due(at(30.0)) == []
-    timer.still(1, at(30.0))  # the customer stops while the shopkeeper walks
-    timer.shop_stops()  # arrived: about to say something
-    assert timer.due(at(35.0)) == []
+    assert timer.due(at(35.0)) == []  # arrived: about to say something
     timer.heard(at(36.0))  # said it: the customer's silence after it counts
     assert timer.due(at(36.9)) == [] and timer.due(at(37.0)) == [1]
+    timer.shop_walks()  # the shopkeeper follows the customer to the next product
+    timer.still(1, at(40.0))  # who stops there, arrived: silent, a cue to introduce it
+    assert timer.due(at(41.0)) == [1]
     timer.moved(1)
     timer.heard(at(31.0))
     assert timer.due(at(40.0)) == []  # walking customers do not yield

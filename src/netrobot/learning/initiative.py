@@ -13,9 +13,11 @@ customer's quiet spell starts when their stop is confirmed (at the moment they s
 and starts over whenever the shop side (or another customer) is heard; once it has lasted
 ``yield_s``, :meth:`YieldTimer.due` names the customer once, and the next yield needs a new
 spell. Who acts has the floor: after the customer spoke the spell waits until the shop side
-is heard, and once the shop side sets off walking (over to offer help, following the
-customer) it waits until the shop side is heard (a recognised utterance arrives only when it
-is over, so a shopkeeper answering or walking over to speak is not a customer yielding).
+is heard, and a customer standing there when the shop side sets off walking (coming over to
+offer help) waits until the shop side is heard (a recognised utterance arrives only when it
+is over, so a shopkeeper answering or walking over to speak is not a customer yielding). A
+customer who stops while the shop side walks (following them to the next product) starts a
+spell: arrived and silent, that is the cue for an introduction.
 :class:`~netrobot.learning.online.OnlineRows` runs it, so training rows and the behaviour
 service's rows get their yields from one code path.
 """
@@ -39,13 +41,11 @@ class YieldTimer:
         self._still: dict[int, int | None] = {}
         """Customer track -> since when it has been quiet (ns); None: yielded this spell."""
         self._heard_ns = 0
-        self._shop_walking = False
 
     def still(self, track_id: int, since_ns: int) -> None:
         """A customer's stop was confirmed; they stand still since ``since_ns`` (the spell
-        starts then, or when anyone was last heard if that was later; not while the shop
-        side walks)."""
-        self._still[track_id] = None if self._shop_walking else max(since_ns, self._heard_ns)
+        starts then, or when anyone was last heard if that was later)."""
+        self._still[track_id] = max(since_ns, self._heard_ns)
 
     def moved(self, track_id: int) -> None:
         """A customer walks (or left): no yield while they do."""
@@ -57,7 +57,6 @@ class YieldTimer:
         """Someone was heard at ``stamp_ns``: every still customer's quiet spell starts
         over, except the speaker's own (a customer who spoke waits for the answer)."""
         self._heard_ns = max(self._heard_ns, stamp_ns)
-        self._shop_walking = False
         for tid, since in self._still.items():
             if tid == speaker:
                 self._still[tid] = None
@@ -65,16 +64,10 @@ class YieldTimer:
                 self._still[tid] = stamp_ns if since is None else max(since, stamp_ns)
 
     def shop_walks(self) -> None:
-        """The shop side set off walking: no one yields until it stops or is heard."""
-        self._shop_walking = True
+        """The shop side set off walking: the customers standing now wait until it is
+        heard."""
         for tid in self._still:
             self._still[tid] = None
-
-    def shop_stops(self) -> None:
-        """The shop side stopped walking: customers who stop from now on may yield; those
-        who stood while it walked over wait until it is heard (it came to say something,
-        and its words are heard only once said)."""
-        self._shop_walking = False
 
     def due(self, now_ns: int) -> list[int]:
         """The customers whose quiet spell has lasted ``yield_s`` at ``now_ns``, each once."""

@@ -419,11 +419,9 @@ class OnlineRows:
         customer = self.presence.is_customer(tid)
         for event in walker.segmenter.step(_s(track.stamp_ns), track.x, track.y):
             closed = event.closed
-            if not customer:  # the shop side acts: the floor is theirs while it walks
+            if not customer:  # the shop side acts: the floor is theirs
                 if event.kind == "motion_start":
                     self.yields.shop_walks()
-                else:
-                    self.yields.shop_stops()
             elif event.kind == "stop" and closed is not None:
                 self.yields.still(tid, min(int(closed.end_s * 1e9), track.stamp_ns))
             else:
