@@ -531,7 +531,7 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
     ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
     ``site`` (a site, a shipped site's name or a site file) names the stop locations;
     ``on_damage``: skip damaged chunks of recordings and report them to it (else they
-    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows).
+    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows)."""
     from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
