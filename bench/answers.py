@@ -141,8 +141,8 @@ def main(argv: list[str] | None = None) -> None:
                                    seed=args.seed, progress=True).paths
         [test] = simulate_to_mcap(tested, Path(tmp) / "test.mcap", interactions=args.test,
                                   seed=args.seed + 1000, progress=True).paths
-        data = read_inputs([str(train)], shop.site, progress=False)
-        held_out = read_inputs([str(test)], tested.site, progress=False).rows
+        data = read_inputs([str(train)], shop.site, tracks="truth", progress=False)
+        held_out = read_inputs([str(test)], tested.site, tracks="truth", progress=False).rows
     print("training ...", file=sys.stderr)
     model = ShopkeeperModel(kind="improved", site=shop.site.name, stops=data.stops,
                             products=shop.site.products).fit(data.rows)

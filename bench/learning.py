@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> None:
         result.update(stop_ari(truth, scenario))
         result["formation_accuracy"] = formation_accuracy(truth, scenario)
         log("recording -> action pairs ...")
-        episode = read_episode(paths, progress=True)
+        episode = read_episode(paths, tracks="truth", progress=True)  # the simulator's
         rows, _ = rows_from_episode(episode, scenario.site)
     result["sim_rows"] = len(rows)
     result["utterance_ami"] = utterance_ami(rows, truth["intents"])

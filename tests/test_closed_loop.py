@@ -14,9 +14,9 @@ import msgspec
 import pytest
 
 from netrobot.demo.closed_loop import closed_loop
+from netrobot.demo.perceived import simulate_perceived
 from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.model import ShopkeeperModel, read_inputs
-from netrobot.sim.batch import simulate_to_mcap
 from netrobot.sim.robot_customer import CustomerPlan, Visit
 from netrobot.sim.scenario import load_scenario
 
@@ -30,8 +30,8 @@ SHOP = load_scenario("camera-shop").narrowed(INTENTS)
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("closed-loop") / "train.mcap"
-    [recording] = simulate_to_mcap(SHOP, path, interactions=50, seed=11,
-                                   progress=False).paths
+    sim, _ = simulate_perceived(SHOP, path, interactions=50, seed=11)  # the tracker's tracks
+    [recording] = sim.paths
     return recording
 
 

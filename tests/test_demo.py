@@ -44,7 +44,7 @@ def test_quick_demo_serves_a_customer_records_and_plots(tmp_path):
     stdout, err = "".join(lines), errors.read_text()
     assert proc.returncode == 0, stdout[-3000:] + err[-3000:]
     # trained from scratch on the fresh cache, services up, a transcript of scenes
-    assert "simulating 20 human-human interactions" in stdout
+    assert "simulating 30 human-human interactions" in stdout
     assert "services up on the local bus tcp/127.0.0.1:7447" in stdout
     scenes = [line for line in stdout.splitlines() if " customer " in line and " robot " in line]
     assert len(scenes) >= 3, stdout

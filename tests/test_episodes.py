@@ -83,7 +83,7 @@ def day(tmp_path_factory):
 
 def test_rows_from_a_simulated_day(day, tmp_path):
     scenario, paths = day
-    rows = rows_from_recording(paths, scenario.site)
+    rows = rows_from_recording(paths, scenario.site, tracks="truth")
     # a trial is a customer's visit, found from presence: one per simulated interaction
     truth = read_truth_events(paths)
     interactions = {e.interaction_id for e in truth if e.interaction_id}
@@ -121,6 +121,6 @@ def test_rows_from_a_simulated_day(day, tmp_path):
 
 def test_a_given_stop_model_is_used(day):
     scenario, paths = day
-    rows, model = rows_from_episode(read_episode(paths), scenario.site)
+    rows, model = rows_from_episode(read_episode(paths, tracks="truth"), scenario.site)
     reloaded = StopLocations.from_config(model.to_config())
-    assert rows_from_recording(paths, scenario.site, stops=reloaded) == rows
+    assert rows_from_recording(paths, scenario.site, stops=reloaded, tracks="truth") == rows

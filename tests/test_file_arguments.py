@@ -45,6 +45,7 @@ ROWS: list[tuple[str, list[str], str, str]] = [
     ("recover", ["recover", IN, "-o", OUT], "truncated", "new.mcap"),
     ("merge", ["merge", IN, "-o", OUT], "recording", "new.mcap"),
     ("export-atc", ["export-atc", IN, "-o", OUT], "recording", "new.csv"),
+    ("perceive", ["perceive", IN, "-o", OUT], "recording", "new.mcap"),
     ("train", ["train", IN, "-o", OUT, "--no-progress"], "recording", "new-model"),
     ("evaluate", ["evaluate", IN, "-o", OUT, "--no-progress"], "recording", "new-report"),
     ("predict --input", ["predict", "--model", "{model}", "--input", IN, "-o", OUT],
@@ -94,13 +95,12 @@ def _cases():
 @pytest.fixture(scope="module")
 def files(tmp_path_factory) -> dict[str, Path]:
     """Good and bad files: a simulated recording, a model trained on it, a topology ..."""
-    from netrobot.sim.batch import simulate_to_mcap
+    from netrobot.demo.perceived import simulate_perceived
     from netrobot.sim.scenario import load_scenario
 
     tmp = tmp_path_factory.mktemp("files")
     recording = tmp / "sim.mcap"
-    simulate_to_mcap(load_scenario("camera-shop"), recording, interactions=4, seed=5,
-                     progress=False)
+    simulate_perceived(load_scenario("camera-shop"), recording, interactions=2, seed=5)
     model = tmp / "model"
     subprocess.run([*NETROBOT, "train", str(recording), "-o", str(model), "--predictor",
                     "majority", "--no-progress"], check=True, capture_output=True, timeout=300)

@@ -89,4 +89,4 @@ def test_per_frame_accuracy_against_simulator_truth(tmp_path, seed):
     assert scored > 1000
     assert correct / scored >= 0.9
     # the reading path used by episodes sees the same tracks
-    assert len(read_episode(result.paths).tracks) == 7
+    assert len(read_episode(result.paths, tracks="truth").tracks) == 7

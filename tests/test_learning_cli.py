@@ -42,12 +42,11 @@ def csv_rows(path):
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    from netrobot.sim.batch import simulate_to_mcap
+    from netrobot.demo.perceived import simulate_perceived
     from netrobot.sim.scenario import load_scenario
 
     tmp = tmp_path_factory.mktemp("sim")
-    simulate_to_mcap(load_scenario("camera-shop"), tmp / "sim.mcap", interactions=12, seed=3,
-                     progress=False)
+    simulate_perceived(load_scenario("camera-shop"), tmp / "sim.mcap", interactions=12, seed=3)
     return tmp / "sim.mcap"
 
 

@@ -50,7 +50,7 @@ REPLAY_RATE = 25.0
 
 
 def _train(path, kind):
-    rows, stops = rows_from_episode(read_episode([path]), SHOP.site)
+    rows, stops = rows_from_episode(read_episode([path], tracks="truth"), SHOP.site)
     return ShopkeeperModel(kind=kind, site=SHOP.site.name, stops=stops).fit(rows)
 
 
@@ -420,7 +420,7 @@ def test_the_rows_served_online_are_the_rows_trained_on_offline(world, zenoh_pee
 
     model = world["a"]
     offline = [inputs_only(r) for r in rows_from_recording(world["replay"], SHOP.site,
-                                                            stops=model.stops)]
+                                                            stops=model.stops, tracks="truth")]
     player_peer, service_peer = zenoh_peers(2, site=SITE)
     served: list = []
     behaviour = BehaviourService(service_peer, model, track_kind="truth", site=SITE,

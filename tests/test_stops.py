@@ -82,7 +82,7 @@ def simulated(tmp_path_factory):
     scenario = load_scenario("camera-shop")
     path = tmp_path_factory.mktemp("stops") / "day.mcap"
     result = simulate_to_mcap(scenario, path, interactions=20, seed=1, progress=False)
-    episode = read_episode(result.paths)
+    episode = read_episode(result.paths, tracks="truth")
     episode.events = read_truth_events(result.paths)  # the simulator's places score the names
     segment_tracks(episode)
     return scenario, episode

@@ -1,17 +1,22 @@
 """``netrobot demo``: the robot as the shopkeeper, end to end, on the embedded default.
 
-1. Training interactions: human-human shop days from the simulator
-   (:func:`~netrobot.sim.batch.simulate_to_mcap`), cached under ``~/.cache/netrobot/demo``
-   (``$NETROBOT_CACHE`` overrides) by scenario, count and seed.
-2. A :class:`~netrobot.learning.model.ShopkeeperModel` trained on them, cached by the
-   content of the recording.
+1. Training interactions: human-human shop days from the simulator, put through the real
+   tracker and speaker association (:func:`~netrobot.demo.perceived.simulate_perceived`;
+   each ceiling sensor's detections from the detection-level sensor model, a hundred times
+   cheaper than rendering depth), in one process per core, cached under
+   ``~/.cache/netrobot/demo`` (``$NETROBOT_CACHE`` overrides) by scenario, count, seed and
+   code.
+2. A :class:`~netrobot.learning.model.ShopkeeperModel` trained on the tracker's tracks (no
+   ground truth), cached by the content of the recordings.
 3. Every service as its own process on the machine's local bus (the embedded default,
    :data:`~netrobot.bus.session.LOCAL_BUS`, loopback only, no multicast), so ``netrobot
    echo``, ``topics``, ``status`` and ``view`` in another terminal see it with no flags:
-   the recorder, segmentation, formations, behaviour and the robot (``netrobot robot``: a
-   simulated body without hardware), all given the site as a site file, and the simulated
-   shop with robot-served customers (:class:`~netrobot.sim.robot_world.RobotWorld`,
-   ``python -m netrobot.demo.world``).
+   the recorder, the detectors (one process per group of sensors) on the simulated ceiling
+   depth, the tracker (the robot's track labelled from ``robot/state``), segmentation,
+   formations, behaviour and the robot (``netrobot robot``: a simulated body without
+   hardware), all given the site as a site file, and the simulated shop with robot-served
+   customers (:class:`~netrobot.sim.robot_world.RobotWorld`, ``python -m
+   netrobot.demo.world``) publishing depth of the sensors with someone in view.
 4. A live transcript like the paper's Table I (per scene: the customer's speech and motion,
    the robot's speech and motion), everything recorded to ``recordings/``, and a plot of the
    trajectories.
@@ -40,7 +45,13 @@ if TYPE_CHECKING:
     from netrobot.sim.scenario import Scenario
 
 ROBOT_ID = "robot-1"
-SERVICES = ("recorder", "segmentation", "formation", "behaviour", "robot")
+SERVICES = ("recorder", "detector", "tracker", "segmentation", "formation", "behaviour",
+            "robot")
+RATE_HZ = 10.0
+"""The simulated sensors' frame rate, live and in the training corpus."""
+RECORDED = ("perception/detections", "perception/track", "speech", "behaviour", "robot",
+            "system", "learning", "truth")
+"""What the demo records: every hop but the raw depth (40 MB/s; the detections are there)."""
 
 
 def cache_dir() -> Path:
@@ -69,48 +80,75 @@ def _training_code() -> list[Path]:
     return _sources(netrobot.learning)
 
 
-def training_set(shop: Scenario, interactions: int, seed: int, echo) -> Path:
-    """The cached training recording (simulated on first use), keyed by the scenario's
-    content and the simulator's code."""
-    import msgspec
+def _shop_day(shop: Scenario, path: Path, interactions: int, seed: int) -> Path:
+    """One perceived shop day (a worker process's job)."""
+    from netrobot.demo.perceived import simulate_perceived
 
-    import netrobot.sim
-    from netrobot.sim.batch import simulate_to_mcap
-
-    h = hashlib.sha256(msgspec.json.encode(shop))
-    h.update(f"{interactions}/{seed}/{_digest(*_sources(netrobot.sim))}".encode())
-    name = f"train-{shop.name}-{interactions}-{seed}-{h.hexdigest()[:8]}.mcap"
-    path = cache_dir() / "demo" / name
-    if path.is_file():
-        echo(f"training interactions: cached {path}")
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    echo(f"simulating {interactions} human-human interactions -> {path}")
     partial = path.with_suffix(".partial.mcap")
-    result = simulate_to_mcap(shop, partial, interactions=interactions, seed=seed,
-                              progress=False)
-    [written] = result.paths
+    partial.unlink(missing_ok=True)
+    sim, _ = simulate_perceived(shop, partial, interactions=interactions, seed=seed,
+                                rate_hz=RATE_HZ)
+    [written] = sim.paths
     written.rename(path)
     return path
 
 
-def trained_model(recording: Path, site: Site, echo) -> Path:
-    """The model trained on ``recording``, cached by the recording's and the trainer's
-    content."""
+def training_set(shop: Scenario, interactions: int, seed: int, echo) -> Path:
+    """The cached training recordings (simulated and perceived on first use, one shop day
+    per core), a directory keyed by the scenario's content and the simulator's and
+    perception's code."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    import msgspec
+
+    import netrobot.perception
+    import netrobot.phones
+    import netrobot.sim
+
+    h = hashlib.sha256(msgspec.json.encode(shop))
+    code = [*_sources(netrobot.sim), *_sources(netrobot.perception), *_sources(netrobot.phones),
+            Path(__file__).parent.parent / "demo" / "perceived.py"]
+    h.update(f"{interactions}/{seed}/{RATE_HZ}/{_digest(*code)}".encode())
+    name = f"train-{shop.name}-{interactions}-{seed}-{h.hexdigest()[:8]}"
+    directory = cache_dir() / "demo" / name
+    if directory.is_dir() and (directory / "done").is_file():
+        echo(f"training interactions: cached {directory}")
+        return directory
+    directory.mkdir(parents=True, exist_ok=True)
+    days = max(1, min(os.cpu_count() or 1, interactions // 10))
+    echo(f"simulating {interactions} human-human interactions, perceived by the tracker, "
+         f"in {days} shop days -> {directory}")
+    sizes = [interactions // days + (i < interactions % days) for i in range(days)]
+    paths = [directory / f"day-{i}.mcap" for i in range(days)]
+    if days == 1:
+        _shop_day(shop, paths[0], sizes[0], seed)
+    else:
+        with ProcessPoolExecutor(max_workers=days) as pool:
+            list(pool.map(_shop_day, [shop] * days, paths, sizes,
+                          [seed + i for i in range(days)]))
+    (directory / "done").write_text("")
+    return directory
+
+
+def trained_model(recordings: Path, site: Site, echo) -> Path:
+    """The model trained on the tracker's tracks of ``recordings`` (a directory of them),
+    cached by the recordings' and the trainer's content."""
     from netrobot.learning.model import ShopkeeperModel, read_inputs
 
-    directory = cache_dir() / "demo" / f"model-{_digest(recording, *_training_code())}"
+    files = sorted(recordings.glob("*.mcap"))
+    directory = cache_dir() / "demo" / f"model-{_digest(*files, *_training_code())}"
     if (directory / "manifest.json").is_file() or any(directory.glob("*.json")):
         echo(f"model: cached {directory}")
         return directory
-    echo(f"training the shopkeeper model on {recording.name}")
+    echo(f"training the shopkeeper model on {recordings.name} (the tracker's tracks)")
     t0 = time.perf_counter()
-    data = read_inputs([str(recording)], site, progress=False)
+    data = read_inputs([str(f) for f in files], site, progress=False)
+    echo(data.summary())
     model = ShopkeeperModel(kind="improved", site=site.name, stops=data.stops,
                             products=site.products).fit(data.rows)
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    model.save(tmp, name="demo", inputs=[str(recording)])
+    model.save(tmp, name="demo", inputs=[str(f) for f in files])
     shutil.rmtree(directory, ignore_errors=True)
     tmp.rename(directory)
     echo(f"trained on {len(data.rows)} action pairs in {time.perf_counter() - t0:.1f} s")
@@ -213,12 +251,22 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     transcript = Transcript()
     try:
         procs.start("recorder", ["-m", "netrobot", "record", "-o", str(output),
+                                 *[f"netrobot/{site}/{kind}/**" for kind in RECORDED],
                                  *endpoints()])
+        from netrobot.perception.batch import groups_of
+
+        sensors = [s.id for s in shop.site.sensors]
+        for i, group in enumerate(groups_of(sensors, os.cpu_count() or 1)):
+            procs.start(f"detector-{i}", ["-m", "netrobot", "detect",
+                                          *[a for s in group for a in ("--sensor", s)],
+                                          "--speed", str(speed), *endpoints()])
+        procs.start("tracker", ["-m", "netrobot", "track", "--frame-rate", str(RATE_HZ),
+                                "--speed", str(speed), *endpoints()])
         for name, command in (("segmentation", "segments"), ("formation", "formations"),
                               ("behaviour", "behave")):
             extra = ["--robot-id", ROBOT_ID] if command == "behave" else []
             procs.start(name, ["-m", "netrobot", command, "--model", str(model_dir),
-                               "--tracks", "truth", "--speed", str(speed), *extra,
+                               "--speed", str(speed), *extra,
                                *endpoints()])
         procs.start("robot", ["-m", "netrobot", "robot", "--model", str(model_dir),
                               "--speed", str(speed), "--id", ROBOT_ID, "--no-espeak",
@@ -248,8 +296,8 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
             world = procs.start("world", [
                 "-m", "netrobot.demo.world", "--customers", str(customers),
                 "--seed", str(seed), "--speed", str(speed), "--scenario", scenario,
-                "--robot-id", ROBOT_ID, "--frames", str(frames_path),
-                *endpoints()[:-2]])
+                "--robot-id", ROBOT_ID, "--frames", str(frames_path), "--sensors", "depth",
+                "--rate-hz", str(RATE_HZ), *endpoints()[:-2]])
             while world.poll() is None:
                 procs.check()
                 time.sleep(0.2)
@@ -297,7 +345,7 @@ def demo(output: Path, customers: int, interactions: int, speed: float, seed: in
     service as a process on loopback, serve simulated customers; print the scenes, record
     everything and plot the trajectories."""
     if quick:
-        customers, interactions, speed = 1, min(interactions, 20), max(speed, 6.0)
+        customers, interactions, speed = 1, min(interactions, 30), max(speed, 6.0)
     run_demo(output, customers=customers, interactions=interactions, speed=speed, seed=seed,
              scenario=scenario,
              plot=plot)

@@ -18,7 +18,7 @@ import click
 
 from netrobot.cli.options import site_option, skip_damaged_option
 from netrobot.cli.paths import MODEL_OUTPUT, OUTPUT_DIR, OUTPUT_FILE_OR_STDOUT
-from netrobot.keys import DEFAULT_SITE
+from netrobot.keys import DEFAULT_SITE, TRACK_SOURCES
 from netrobot.recording.reader import DamageLog
 
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
@@ -44,13 +44,19 @@ def _clean(value: Any) -> Any:
 
 
 def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None,
-          damage: DamageLog | None = None, yield_s: float | None = None):
+          damage: DamageLog | None = None, yield_s: float | None = None,
+          tracks: str = "perception"):
     from netrobot.learning.model import InputError, read_inputs
 
-    data = read_inputs(inputs, site, stops=stops, progress=progress,  # InputError: one line
-                       on_damage=damage, yield_s=yield_s)
+    data = read_inputs(inputs, site, stops=stops, tracks=tracks, progress=progress,
+                       on_damage=damage, yield_s=yield_s)  # InputError: one line
+    if data.site is not None:
+        click.echo(data.summary(), err=True)
     if not data.rows:
-        raise InputError(f"no action pairs in {', '.join(inputs)}")
+        hint = ("" if data.people or data.site is None else
+                f": no {tracks}/track samples (run 'netrobot perceive' on a recording of "
+                "depth or detections first)")
+        raise InputError(f"no action pairs in {', '.join(inputs)}{hint}")
     return data
 
 
@@ -137,6 +143,10 @@ _inputs = click.argument("inputs", nargs=-1, required=True,
                          type=click.Path(path_type=str))
 _site = site_option(help="The site of MCAP inputs (its places name the stop locations): a "
                     "shipped site's name or a site file.")
+_tracks = click.option(
+    "--tracks", type=click.Choice(TRACK_SOURCES), default="perception", show_default=True,
+    help="Track source of MCAP inputs: the network's tracker, or (for ablations on "
+         "simulated recordings) the simulator's ground truth.")
 _progress = click.option("--progress/--no-progress", default=True, show_default=True,
                          help="Progress bars on stderr.")
 
@@ -158,10 +168,11 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
               help="Learn the customer's yield: a customer standing still in silence this "
                    "long is a customer action the robot may answer (takes the initiative "
                    "as the recorded shopkeeper did); 1.0 is a good value. Default: no yields.")
+@_tracks
 @_progress
 @skip_damaged_option
 def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, folds: int,
-          name: str | None, yield_s: float | None, progress: bool,
+          name: str | None, yield_s: float | None, tracks: str, progress: bool,
           damage: DamageLog | None) -> None:
     """Train a shopkeeper model from recordings (.mcap, directories) and/or dataset CSVs.
 
@@ -174,7 +185,7 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
     if folds < 0 or folds == 1:
         raise click.UsageError("--folds must be 0 (no cross-validation) or at least 2")
     t0 = time.perf_counter()
-    data = _read(inputs, site, progress, damage=damage, yield_s=yield_s)
+    data = _read(inputs, site, progress, damage=damage, yield_s=yield_s, tracks=tracks)
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
                             site=data.site.name if data.site is not None else None,
@@ -212,10 +223,12 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
 @_site
 @click.option("-o", "--output", type=OUTPUT_DIR,
               help="Report directory: metrics.json and a formation confusion PNG per model.")
+@_tracks
 @_progress
 @skip_damaged_option
 def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], site: str,
-             output: Path | None, progress: bool, damage: DamageLog | None) -> None:
+             output: Path | None, tracks: str, progress: bool,
+             damage: DamageLog | None) -> None:
     """Cross-validate predictors by trial; metrics JSON on stdout.
 
     Per model: spatial_accuracy (formation, target and location right), speech_similarity
@@ -226,13 +239,15 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
 
     if folds < 2:
         raise click.UsageError("--folds must be at least 2")
-    data = _read(inputs, site, progress, damage=damage)
+    data = _read(inputs, site, progress, damage=damage, tracks=tracks)
     names = list(predictors) or list(EVALUATED)
     results = _cv(data.rows, names, folds, progress)
     report = _clean({
         "inputs": list(inputs),
         "n_rows": len(data.rows),
         "n_trials": len({r.trial for r in data.rows}),
+        "people": {role: sum(p.role == role for p in data.people)
+                   for role in sorted({p.role for p in data.people})},
         "folds": folds,
         "models": results,
     })
@@ -258,7 +273,9 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
               default=Path("-"), show_default=True, help="JSON-lines file ('-': stdout).")
 @site_option(default=None, help="The site of an MCAP input (default: the model's site): a "
              "shipped site's name or a site file.")
-def predict(model_dir: Path, input_path: Path, output: Path, site: str | None) -> None:
+@_tracks
+def predict(model_dir: Path, input_path: Path, output: Path, site: str | None,
+            tracks: str) -> None:
     """Predict the robot's next action for every row, causally (each row from its own
     inputs and the earlier rows of its trial only).
 
@@ -271,7 +288,7 @@ def predict(model_dir: Path, input_path: Path, output: Path, site: str | None) -
 
     model = ShopkeeperModel.load(model_dir)
     data = _read((str(input_path),), site or model.site or DEFAULT_SITE, False,
-                 stops=model.stops, yield_s=model.yield_s)
+                 stops=model.stops, yield_s=model.yield_s, tracks=tracks)
     predictions = model.predict_trial(data.rows)
     lines = b"".join(
         orjson.dumps({"row": i, "trial": r.trial, "formation": p.formation,

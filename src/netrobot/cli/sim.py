@@ -44,7 +44,19 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
     show_default=True,
     help="Render ceiling depth frames (slower; ground-truth tracks are always there).",
 )
-@click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with depth).")
+@click.option(
+    "--sensors",
+    type=click.Choice(["model", "depth", "none"]),
+    default="model",
+    show_default=True,
+    help="What the tracks come from: the detection-level sensor model through the real "
+    "tracker; rendered depth (only sensors with someone in view, on every core) through the "
+    "real detector and tracker; none (the simulator's own samples only, no perception/track).",
+)
+@click.option("--perceive", is_flag=True, help="Short for --sensors depth.")
+@click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="--sensors depth: detector processes (0: one per core).")
+@click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with --depth).")
 @click.option("--installation-error", is_flag=True,
               help="Render depth from sensor poses off the site file's by a seeded installation "
                    "error (5 cm in x, y and height, 2 deg in yaw, standard deviations), as in a "
@@ -74,6 +86,9 @@ def simulate(
     seed: int,
     output: Path,
     depth: bool,
+    sensors: str,
+    perceive: bool,
+    workers: int,
     rate_hz: float | None,
     installation_error: bool,
     plot_path: Path | None,
@@ -85,9 +100,11 @@ def simulate(
 ) -> None:
     """Simulate human-human shop interactions with sensors, phones and ground truth.
 
-    Batch (default): write N interactions to MCAP with a progress bar. Live (--live):
-    publish depth frames, phone utterances and ground truth (netrobot/<site>/truth/**) on
-    the bus, as the real shop would, on the site's keys.
+    Batch (default): write N interactions to MCAP, put through the real perception (see
+    --sensors): the recording has perception/track and speech/association as a shop's
+    would, beside the ground truth that only scores. Live (--live): publish depth frames,
+    phone utterances and ground truth (netrobot/<site>/truth/**) on the bus, as the real
+    shop would, on the site's keys.
     """
     if not live:
         check_output(output)
@@ -97,24 +114,39 @@ def simulate(
     if live:
         _run_live(shop, interactions, seed, depth, rate_hz, speed, settings, service)
         return
-    from netrobot.sim.batch import simulate_to_mcap
-    from netrobot.sim.installation import installed_site
+    sensors = "depth" if perceive else sensors
+    if sensors != "none" and (depth or installation_error):
+        raise click.UsageError("--depth and --installation-error write depth frames as they "
+                               "are: use them with --sensors none (--sensors depth detects "
+                               "them unwritten)")
+    if sensors != "none" and output.suffix != ".mcap":  # a directory: one file in it
+        output.mkdir(parents=True, exist_ok=True)
+        output = check_output(output / f"simulated-{shop.name}-{interactions}-{seed}.mcap")
+    if sensors == "none":
+        from netrobot.sim.batch import simulate_to_mcap
+        from netrobot.sim.installation import installed_site
 
-    result = simulate_to_mcap(
-        shop,
-        output,
-        interactions=interactions,
-        seed=seed,
-        depth=depth,
-        rate_hz=rate_hz,
-        keep_frames=plot_path is not None,
-        installed=installed_site(shop.site, seed=seed) if installation_error else None,
-    )
+        result = simulate_to_mcap(
+            shop, output, interactions=interactions, seed=seed, depth=depth, rate_hz=rate_hz,
+            keep_frames=plot_path is not None,
+            installed=installed_site(shop.site, seed=seed) if installation_error else None)
+        perceived = ""
+    else:
+        from netrobot.demo.perceived import simulate_perceived
+
+        result, run = simulate_perceived(shop, output, interactions=interactions, seed=seed,
+                                         sensors=sensors, rate_hz=rate_hz,  # type: ignore[arg-type]
+                                         workers=workers or None,
+                                         keep_frames=plot_path is not None, progress=True)
+        perceived = f", {run.tracks} track samples"
+        if run.frames:
+            perceived += (f" from {run.frames} depth frames ({run.frames_per_s:.0f} frames/s "
+                          f"in {run.workers} processes)")
     for path in result.paths:
         click.echo(str(path))
     click.echo(
         f"{result.interactions} interactions, {result.simulated_s:.0f} s simulated, "
-        f"{result.samples} samples",
+        f"{result.samples} samples{perceived}",
         err=True,
     )
     if plot_path is not None:

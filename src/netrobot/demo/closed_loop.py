@@ -7,8 +7,12 @@ in-process on in-process peers and ``netrobot demo`` runs each as its own proces
 * the robot: a :class:`~netrobot.robot.RobotClient` around a
   :class:`~netrobot.robot.RobotController` for the site, its clock scaled by ``speed`` like
   the world's;
-* the learned shopkeeper: segmentation, formation and behaviour services, judging stamps by
-  the simulated shop's timeline (:class:`~netrobot.clock.ServiceClock` at ``speed``);
+* perception: the simulated ceiling sensors' detections (the detection-level sensor model,
+  :mod:`netrobot.sim.detections`) into the real tracker service, which labels the robot's
+  track from ``robot/state``;
+* the learned shopkeeper: segmentation, formation and behaviour services on the tracker's
+  tracks, judging stamps by the simulated shop's timeline
+  (:class:`~netrobot.clock.ServiceClock` at ``speed``);
 * a :class:`~netrobot.demo.transcript.Transcript` of customer and robot actions.
 """
 
@@ -26,6 +30,8 @@ from netrobot.clock import ServiceClock
 from netrobot.demo.transcript import Transcript
 from netrobot.learning.model import ShopkeeperModel
 from netrobot.learning.services import BehaviourService, FormationService, SegmentationService
+from netrobot.perception.services import TrackerService
+from netrobot.perception.stream import tracker_for
 from netrobot.robot.client import RobotClient, RobotController
 from netrobot.service import Service
 from netrobot.shop.site import Site
@@ -58,7 +64,7 @@ class ClosedLoop:
 def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
                 model: ShopkeeperModel | None, plans: Sequence[CustomerPlan], *,
                 speed: float = 4.0, seed: int = 0, robot_id: str = ROBOT_ID,
-                track_kind: str = "truth", site_source: str | Path | None = None,
+                track_kind: str = "perception", site_source: str | Path | None = None,
                 **world_kwargs: object) -> Iterator[ClosedLoop]:
     """Every piece of the loop on ``sessions`` (one is enough; three spread them: world,
     robot, learned services), started; stopped on exit. ``site_source``: the site file the
@@ -67,13 +73,16 @@ def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
     s_world, s_robot, s_learn = (list(sessions) * 3)[:3]
     site = scenario.site
     timeline = {"site": site, "clock": ServiceClock(speed=speed)}  # the simulated shop's
+    rate_hz = float(world_kwargs.get("rate_hz", 10.0))  # type: ignore[arg-type]
     services: list[Service] = [
+        TrackerService(s_world, tracker_for(site, rate_hz), **timeline),
         SegmentationService(s_learn, model, track_kind=track_kind, **timeline),
         FormationService(s_learn, model, track_kind=track_kind, **timeline),
         BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind,
                          site_source=site_source, **timeline),
     ]
     robot = make_robot(s_robot, site, model, robot_id=robot_id, speed=speed)
+    world_kwargs.setdefault("detections", True)
     world = RobotWorld(s_world, scenario, plans, robot_id=robot_id, seed=seed, speed=speed,
                        **world_kwargs)  # type: ignore[arg-type]
     transcript = Transcript().attach(s_world, site.name)

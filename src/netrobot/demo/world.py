@@ -25,18 +25,24 @@ from netrobot.sim.scenario import load_scenario
 @click.option("--frames", "frames_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the simulated frames (msgpack) here for plotting.")
 @click.option("--exchanges", "exchanges_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--depth/--no-depth", default=False,
-              help="Also publish the ceiling sensors' depth frames (the robot in them).")
+@click.option("--sensors", type=click.Choice(["depth", "model"]), default="depth",
+              show_default=True,
+              help="What the ceiling sensors publish: depth frames (of sensors with someone in "
+                   "view, the robot in them) for detector services, or detections from the "
+                   "detection-level sensor model for a tracker service.")
+@click.option("--rate-hz", type=float, default=10.0, show_default=True,
+              help="Sensor frame rate.")
 @session_options(site=False)
 def main(scenario: str, customers: int, seed: int, speed: float, robot_id: str,
-         frames_path: Path | None, exchanges_path: Path | None, depth: bool,
+         frames_path: Path | None, exchanges_path: Path | None, sensors: str, rate_hz: float,
          settings: SessionSettings) -> None:
     """Run the robot-served shop until the last customer has left."""
     shop = load_scenario(scenario)
     with open_session(settings) as session:
         world = RobotWorld(session, shop, plans_for(shop, customers, seed), robot_id=robot_id,
-                           seed=seed, speed=speed, start_delay_s=0.5, depth=depth,
-                           rate_hz=30.0 if depth else 10.0)
+                           seed=seed, speed=speed, start_delay_s=0.5,
+                           depth=sensors == "depth", detections=sensors == "model",
+                           rate_hz=rate_hz)
         with world:
             world.wait_finished()
     if frames_path is not None:

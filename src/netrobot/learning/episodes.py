@@ -3,9 +3,10 @@
 The predictor learns from pairs of (customer action, the shopkeeper's next action), so a
 recording is turned into exactly the rows of the real camera-shop dataset:
 
-1. Tracks (tracker ``perception/track``, or ground-truth ``truth/track`` for ablations),
-   speaker associations and phone utterances (``speech/*``) are read in recorded order; the
-   rest of the pipeline is pure (:func:`rows_from_episode`).
+1. Tracks (the tracker's ``perception/track`` by default; the simulator's ground truth
+   only when asked, for ablations), speaker associations and phone utterances
+   (``speech/*``) are read in recorded order; the rest of the pipeline is pure
+   (:func:`rows_from_episode`).
 2. Every track is segmented into walking and stopped
    (:mod:`~netrobot.learning.segmentation`); stops are clustered and named per role
    (:class:`~netrobot.learning.stops.StopLocations`, fitted on the same recordings unless a
@@ -51,7 +52,7 @@ from tqdm import tqdm
 
 from netrobot import codec
 from netrobot.geometry import Pose
-from netrobot.keys import ROOT
+from netrobot.keys import ROOT, TRACK_SOURCES
 from netrobot.learning.formations import (
     NO_FORMATION,
     WAITING,
@@ -59,6 +60,7 @@ from netrobot.learning.formations import (
     FormationConfig,
 )
 from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles, nearest
+from netrobot.learning.people import People, Person
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
@@ -110,6 +112,8 @@ class Episode:
     utterances: list[AsrUtterance]
     samples: list[Observed] = field(default_factory=list)
     name: str = "recording"
+    people: list[Person] = field(default_factory=list)
+    """Who the tracks are (:func:`identify`): fragments, role and where the role came from."""
 
     def s(self, ns: int) -> float:
         return (ns - self.t0_ns) / 1e9
@@ -152,14 +156,20 @@ class Trial:
 
 # -- reading ---------------------------------------------------------------------------------
 def read_episode(
-    paths: Iterable[str | Path], *, use_truth_tracks: bool = True, progress: bool = False,
+    paths: Iterable[str | Path], *, tracks: str = "perception", site: Site | None = None,
+    people: People | None = None, progress: bool = False,
     on_damage: FileDamageHandler | None = None,
 ) -> Episode:
     """Tracks, speaker associations and utterances of one or more recordings, in recorded
-    order (the only I/O here); ``on_damage``: skip damaged chunks and report them to it."""
+    order (the only I/O here), with people and roles assigned (:func:`identify`).
+    ``tracks`` is the track source (:data:`keys.TRACK_SOURCES`): the network's tracker, or
+    the simulator's ground truth for an ablation; ``site`` gives the places behaviour roles
+    are judged by (the shopkeeper home, the door); ``on_damage``: skip damaged chunks and
+    report them to it."""
     paths = [Path(p) for p in paths]
-    track_kind = "truth/track" if use_truth_tracks else "perception/track"
-    topics = [f"{ROOT}/*/{track_kind}/*", f"{ROOT}/*/speech/utterance/*",
+    if tracks not in TRACK_SOURCES:
+        raise ValueError(f"tracks must be one of {TRACK_SOURCES}, not {tracks!r}")
+    topics = [f"{ROOT}/*/{tracks}/track/*", f"{ROOT}/*/speech/utterance/*",
               f"{ROOT}/*/speech/association/*"]
     raw: dict[int, list[tuple[int, float, float, float, str]]] = {}
     utterances: list[AsrUtterance] = []
@@ -173,8 +183,8 @@ def read_episode(
         samples.append(sample)
         if isinstance(sample, PersonTrack):
             t0 = sample.stamp_ns if t0 is None else min(t0, sample.stamp_ns)
-            if sample.state == "lost":
-                continue
+            if sample.state != "confirmed":
+                continue  # tentative: not yet anyone; lost: no longer seen
             heading = (sample.facing_angle_rad if sample.facing_angle_rad is not None
                        else sample.motion_angle_rad)
             raw.setdefault(sample.track_id, []).append(
@@ -195,7 +205,64 @@ def read_episode(
             np.array([r[3] for r in dedup], dtype=float),
         )
     utterances.sort(key=lambda u: u.stamp_ns)
-    return Episode(t0, tracks, utterances, samples, name=paths[0].stem if paths else "recording")
+    episode = Episode(t0, tracks, utterances, samples,
+                      name=paths[0].stem if paths else "recording")
+    return identify(episode, site, people)
+
+
+def identify(episode: Episode, site: Site | None = None, people: People | None = None
+             ) -> Episode:
+    """Stitch the episode's track fragments into people and give each a role
+    (:class:`~netrobot.learning.people.People`, fitted here), in place."""
+    people = people or People()
+    home = door = None
+    if site is not None:
+        home = (site.room.shopkeeper_home.x, site.room.shopkeeper_home.y)
+        door = (site.room.door.x, site.room.door.y)
+    associations = [s for s in episode.samples if isinstance(s, SpeakerAssociation)]
+    people.fit(episode.tracks, associations, episode.utterances, home=home, door=door)
+    episode.people = people.persons_
+    return assign_roles(episode, people)
+
+
+def assign_roles(episode: Episode, people: People) -> Episode:
+    """Give every sample and track of ``episode`` its person's id and role (in place): the
+    fragments of a person become one track; a fragment's ``lost`` sample is dropped when the
+    person goes on under a later fragment (they did not leave)."""
+    person_of, role_of = people.person_of_, people.role_of_
+    last_seen: dict[int, int] = {}  # person -> stamp of their last not-lost sample
+    for s in episode.samples:
+        if isinstance(s, PersonTrack) and s.state != "lost" and s.track_id in person_of:
+            pid = person_of[s.track_id]
+            last_seen[pid] = max(last_seen.get(pid, s.stamp_ns), s.stamp_ns)
+    samples = []
+    for s in episode.samples:
+        if isinstance(s, PersonTrack) and s.track_id in person_of:
+            pid = person_of[s.track_id]
+            if s.state == "lost" and s.stamp_ns < last_seen.get(pid, 0):
+                continue
+            s = msgspec.structs.replace(s, track_id=pid, role=role_of[pid])
+        elif isinstance(s, SpeakerAssociation | AsrUtterance) and s.track_id in person_of:
+            s = msgspec.structs.replace(s, track_id=person_of[s.track_id])
+        samples.append(s)
+    episode.samples = samples
+    episode.utterances = [
+        msgspec.structs.replace(u, track_id=person_of[u.track_id])
+        if u.track_id in person_of else u for u in episode.utterances]
+    tracks: dict[int, Track] = {}
+    for person in people.persons_:
+        parts = [episode.tracks[t] for t in person.track_ids]
+        t = np.concatenate([p.t for p in parts])
+        order = np.argsort(t, kind="stable")
+        keep = np.concatenate([[True], np.diff(t[order]) > 0])
+        idx = order[keep]
+        tracks[person.person_id] = Track(
+            person.person_id, person.role, t[idx],
+            np.concatenate([p.xy for p in parts]).reshape(-1, 2)[idx],
+            np.concatenate([p.heading for p in parts])[idx])
+    episode.tracks = tracks
+    return episode
+
 
 
 # -- the pure pipeline -----------------------------------------------------------------------
@@ -451,7 +518,7 @@ def rows_from_recording(
     site: Site | str | None = None,
     *,
     stops: StopLocations | None = None,
-    use_truth_tracks: bool = True,
+    tracks: str = "perception",
     formation_config: FormationConfig | None = None,
     segment_params: dict[str, float] | None = None,
     progress: bool = False,
@@ -467,7 +534,7 @@ def rows_from_recording(
         paths = [paths]
     if not isinstance(site, Site):
         site = load_site(site or "camera-shop")
-    episode = read_episode(paths, use_truth_tracks=use_truth_tracks, progress=progress)
+    episode = read_episode(paths, tracks=tracks, site=site, progress=progress)
     rows, _ = rows_from_episode(episode, site, stops=stops, formation_config=formation_config,
                                 segment_params=segment_params)
     return rows

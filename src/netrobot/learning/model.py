@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Hashable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -59,6 +59,7 @@ from netrobot.learning.initiative import YIELD_S
 from netrobot.learning.labelers import ClustererLabeler
 from netrobot.learning.labels import ResponseLabel, place_of, spatial_target
 from netrobot.learning.model_store import ModelError, StoredModel, load_model, save_model
+from netrobot.learning.people import Person
 from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.slots import ProductSlots
@@ -494,6 +495,17 @@ class TrainingData:
     """Stop positions per role of the MCAP inputs (for the stop-location plot)."""
     site: Site | None = None
     """The site of the MCAP inputs; None without MCAP."""
+    people: list[Person] = field(default_factory=list)
+    """Who the MCAP inputs' tracks are (stitched fragments, roles), over every recording."""
+
+    def summary(self) -> str:
+        """What was found, in one line: people and their roles, trials, action pairs."""
+        roles = Counter(p.role for p in self.people)
+        sources = Counter(p.source for p in self.people)
+        said = ", ".join(f"{n} {role}" for role, n in sorted(roles.items())) or "none"
+        how = ", ".join(f"{n} by {s}" for s, n in sorted(sources.items()))
+        return (f"found {len(self.people)} people ({said}; roles {how or '-'}), "
+                f"{len({r.trial for r in self.rows})} trials, {len(self.rows)} action pairs")
 
 
 def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
@@ -522,14 +534,15 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 
 
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
-                stops: StopLocations | None = None, progress: bool = False,
-                on_damage: FileDamageHandler | None = None,
+                stops: StopLocations | None = None, tracks: str = "perception",
+                progress: bool = False, on_damage: FileDamageHandler | None = None,
                 yield_s: float | None = None) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
     ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
     ``site`` (a site, a shipped site's name or a site file) names the stop locations;
+    ``tracks`` is the track source (the network's tracker; ``truth`` only for ablations);
     ``on_damage``: skip damaged chunks of recordings and report them to it (else they
     raise); ``yield_s`` is the row builder's yield duration (None: no yield rows)."""
     from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
@@ -542,11 +555,14 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
     n_mcap = sum(kind == "mcap" for kind, _ in groups)
     shop = None
     positions: dict[str, list[np.ndarray]] = {}
+    people: list[Person] = []
     if n_mcap:
         shop = site if isinstance(site, Site) else load_site(site)
         for g, (kind, fs) in enumerate(groups):
             if kind == "mcap":
-                episode = read_episode(fs, progress=progress, on_damage=on_damage)
+                episode = read_episode(fs, tracks=tracks, site=shop, progress=progress,
+                                       on_damage=on_damage)
+                people += episode.people
                 segment_tracks(episode)
                 for role, xy in stop_positions_of(episode).items():
                     positions.setdefault(role, []).append(xy)
@@ -565,7 +581,7 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
         rows += got
     return TrainingData(rows, files, stops,
                         {r: np.concatenate(v).reshape(-1, 2) for r, v in positions.items()}
-                        if n_mcap else None, shop)
+                        if n_mcap else None, shop, people)
 
 
 __all__ = [

@@ -19,8 +19,9 @@ arrival order (no I/O, no clock: time is the samples' ``stamp_ns``) and returns 
 
 Around it:
 
-* :class:`Presence`: who is in the shop and where, as of the newest sample; a track not heard
-  of for :data:`EXPIRE_S` (or reported ``lost``) has left. Roles come from
+* :class:`Presence`: who is in the shop and where, as of the newest sample; a track not seen
+  for :data:`EXPIRE_S` has left (``lost`` is only unseen: the tracker may re-acquire it, and
+  deletes it when the person has gone). Roles come from
   :class:`Roles`; the robot (its own id, or role ``robot``) counts as the shopkeeper side.
 * :class:`ShopFormation`: the held formation of the customer and the shopkeeper side present
   (:class:`~netrobot.learning.formations.FormationClassifier`), stepped once per track sample;
@@ -145,17 +146,14 @@ class Presence:
         self._now_of = now_of
 
     def see(self, track: PersonTrack) -> list[int]:
-        """Take a track sample; returns the tracks that have left because of it (this one
-        when it is ``lost``, and any not heard of for :data:`EXPIRE_S`)."""
+        """Take a track sample; returns the tracks that have left because of it (any not seen
+        for :data:`EXPIRE_S`; a ``lost`` sample keeps where the person was last seen)."""
         self.roles.see_track(track)
         self.now_ns = self._now_of(self.now_ns, track.stamp_ns)
-        gone = []
-        if track.state == "lost":
-            gone.append(track.track_id)
-        else:
+        if track.state != "lost":
             self.seen[track.track_id] = Seen.of(track)
-        gone += [t for t, s in self.seen.items()
-                 if t != track.track_id and _s(self.now_ns - s.stamp_ns) > EXPIRE_S]
+        gone = [t for t, s in self.seen.items()
+                if t != track.track_id and _s(self.now_ns - s.stamp_ns) > EXPIRE_S]
         for tid in gone:
             self.seen.pop(tid, None)
         return gone
@@ -189,7 +187,7 @@ class Presence:
         mine = [s for s in self.seen.values()
                 if self.robot_id is not None and s.agent_id == self.robot_id]
         if mine:
-            return mine[0]
+            return max(mine, key=lambda s: s.stamp_ns)  # the newest, if its id changed
         return nearest([s for s in self.seen.values() if self.shop_side(s.track_id)], near)
 
 
@@ -250,6 +248,22 @@ def destination(stops: StopLocations | None, role: str, x: float, y: float, vx: 
     return best
 
 
+WALKED_M = 0.08
+BORN_WALKED_M = 0.5
+"""How far a track first seen walking goes before its walk counts (and says its way)."""
+"""A walk this far from its stop says its direction better than the velocity estimate."""
+
+
+def walk_direction(track: PersonTrack, stop_x: float, stop_y: float) -> tuple[float, float]:
+    """Which way a walk that just left the stop at (stop_x, stop_y) goes: the way from the
+    stop when the walker is :data:`WALKED_M` from it (a tracker's velocity lags and wobbles
+    as a walk starts), else the track's velocity."""
+    dx, dy = track.x - stop_x, track.y - stop_y
+    if math.hypot(dx, dy) >= WALKED_M:
+        return dx, dy
+    return track.vx, track.vy
+
+
 @dataclass
 class Interaction:
     """One customer's visit: the trial its rows belong to, and what the robot remembers."""
@@ -290,6 +304,10 @@ class _Walker:
     last_ns: int = -1
     last_stop: str = NONE
     """The location of the stop the current walk left (NONE before any)."""
+    first: tuple[float, float] | None = None
+    """Where the track was first seen."""
+    born: bool = False
+    """Whether its first segment (stopped, or walking in) is known."""
 
     @property
     def walking(self) -> bool:
@@ -333,7 +351,10 @@ class OnlineRows:
 
     def see_track(self, track: PersonTrack) -> list[CustomerTurn]:
         """A track sample: who left, a motion start if this sample shows one, the
-        formation stepped (after the rows, which take the state before it)."""
+        formation stepped (after the rows, which take the state before it). A tentative
+        track is not yet believed to be anyone (most are a sensor's false positive)."""
+        if track.state == "tentative":
+            return []
         presence = self.presence
         for tid in presence.see(track):
             self._leave(tid, track.stamp_ns)
@@ -415,9 +436,10 @@ class OnlineRows:
             return []  # out of order or repeated: segmentation needs time to move on
         walker.last_ns = track.stamp_ns
         role = "shopkeeper" if self.presence.shop_side(tid) else self.presence.roles.of(tid)
-        turns = []
+        events = walker.segmenter.step(_s(track.stamp_ns), track.x, track.y)
+        turns = self._born_walking(walker, track, role)
         customer = self.presence.is_customer(tid)
-        for event in walker.segmenter.step(_s(track.stamp_ns), track.x, track.y):
+        for event in events:
             closed = event.closed
             if not customer:  # the shop side acts: the floor is theirs
                 if event.kind == "motion_start":
@@ -430,11 +452,40 @@ class OnlineRows:
                 continue
             walker.last_stop = self._label(role, closed.x, closed.y)
             if customer:
-                to = destination(self.stops, "customer", track.x, track.y, track.vx, track.vy,
+                dx, dy = walk_direction(track, closed.x, closed.y)
+                to = destination(self.stops, "customer", track.x, track.y, dx, dy,
                                  leaving=walker.last_stop)
                 turns.append(self._turn(tid, track.stamp_ns, "motion_start",
                                         from_=walker.last_stop, to=to))
         return turns
+
+    def _born_walking(self, walker: _Walker, track: PersonTrack, role: str
+                      ) -> list[CustomerTurn]:
+        """A track first seen walking (the tracker sees people come in through the door,
+        where its sensors see least, often only once they walk) left from where it was first
+        seen: its first walk is a motion start from there, as if it had stood there. Call
+        after the track's sample went to its segmenter."""
+        if walker.born:
+            return []
+        if walker.first is None:
+            walker.first = (track.x, track.y)
+        motion = walker.segmenter.motion
+        if motion is None:
+            return []
+        fx, fy = walker.first
+        if motion == "walking" and math.hypot(track.x - fx, track.y - fy) < BORN_WALKED_M:
+            return []  # a few steps first: which way a walk goes shows only after them
+        walker.born = True
+        if motion != "walking":
+            return []
+        walker.last_stop = self._label(role, fx, fy)
+        if not self.presence.is_customer(track.track_id):
+            return []
+        dx, dy = walk_direction(track, fx, fy)
+        to = destination(self.stops, "customer", track.x, track.y, dx, dy,
+                         leaving=walker.last_stop)
+        return [self._turn(track.track_id, track.stamp_ns, "motion_start",
+                           from_=walker.last_stop, to=to)]
 
     def _anonymous_speaker(self) -> int | None:
         """The customer an utterance without a track is from: the one nearest the shop side."""

@@ -273,13 +273,11 @@ class SegmentationService(ModelService):
         self._follow_tracks()
 
     def _on_track(self, key: str, track: Any) -> None:
-        if not self._good_track(track):
-            return
+        if not self._good_track(track) or track.state == "tentative":
+            return  # tentative: not yet anyone (as for the row builder)
         self.roles.see_track(track)
         self._now_ns = self.clock.latest(self._now_ns, track.stamp_ns)
-        if track.state == "lost":
-            self._close(track.track_id)
-        else:
+        if track.state != "lost":  # lost is only unseen: it may be re-acquired, else expires
             self._step(track)
         for tid in [t for t, s in self._tracks.items()
                     if _s(self._now_ns - s.last_ns) > EXPIRE_S]:

@@ -38,7 +38,9 @@ not in calls. Per call:
    ``lost_after_s`` without a hit, or at once when a seen track comes within
    ``min_separation_m`` of it while it coasts; a lost track is still predicted, with a growing
    covariance, and re-acquired by the gate with its old id (occlusions, gaps between
-   sensor footprints); it is deleted ``delete_after_s`` later.
+   sensor footprints); it is deleted ``delete_after_s`` later, or at once when it was lost
+   within ``exit_radius_m`` of one of the site's ``exits`` (the door): that person left, and
+   the next one through the door is someone else.
 5. **Outputs** (:class:`TrackedPerson`, a :class:`~netrobot.perception.types.TrackEstimate`
    with speed and motion angle): the motion angle is ``atan2(vy, vx)`` while walking;
    between ``moving_speed_mps`` and ``motion_full_speed_mps`` it only moves part way towards
@@ -47,7 +49,10 @@ not in calls. Per call:
    direction is taken, standing the one nearer the previous facing; ``None`` until first
    resolved by walking. Height: running mean of head heights. ``label``: the name of a
    self-published pose (``known_poses``, e.g. the robot's) within ``label_radius_m``;
-   it sticks to the track id.
+   it sticks to the track id. A labelled track follows its pose (a self-localised robot
+   knows where it is better than a detection does, and moves in steps that could outrun
+   the gate), and no track is born within ``agent_clear_m`` of it (its own body, seen
+   where it was a moment before its last pose).
 
 Smoothing: Kalman (default) or gtsam
 ------------------------------------
@@ -233,7 +238,8 @@ class Tracker:
       ``lost_after_s``, ``delete_after_s``, ``min_separation_m``.
     - outputs: ``moving_speed_mps``, ``motion_full_speed_mps`` (motion angle),
       ``facing_walk_speed_mps``, ``facing_alpha`` (facing), ``height_alpha``,
-      ``label_radius_m``.
+      ``label_radius_m``, ``agent_clear_m``.
+    - ``exits`` (x, y of the doors, m) and ``exit_radius_m``: where a lost track is gone.
     - ``smoother``: ``"kalman"`` or ``"gtsam"`` (with ``lag_s`` and ``gtsam_solver``
       ``"isam2"`` or ``"batch"``).
 
@@ -273,9 +279,12 @@ class Tracker:
         facing_alpha: float = 0.5,
         height_alpha: float = 0.1,
         label_radius_m: float = 0.5,
+        agent_clear_m: float = 1.0,
         smoother: SmootherKind = "kalman",
         lag_s: float = 0.3,
         gtsam_solver: GtsamSolver = "isam2",
+        exits: Sequence[tuple[float, float]] = (),
+        exit_radius_m: float = 0.6,
     ) -> None:
         if smoother not in ("kalman", "gtsam"):
             raise ValueError(f"smoother must be 'kalman' or 'gtsam', not {smoother!r}")
@@ -307,10 +316,28 @@ class Tracker:
         self.facing_alpha = facing_alpha
         self.height_alpha = height_alpha
         self.label_radius_m = label_radius_m
+        self.agent_clear_m = agent_clear_m
         self.smoother = smoother
         self.lag_s = lag_s
         self.gtsam_solver = gtsam_solver
+        self.exits = np.asarray(exits, dtype=float).reshape(-1, 2)
+        self.exit_radius_m = exit_radius_m
         self.reset()
+
+    TUNED_HZ = 30.0
+    """The sensor frame rate the timing defaults are tuned for."""
+
+    @classmethod
+    def for_frame_rate(cls, rate_hz: float, **params: Any) -> Tracker:
+        """A tracker for sensors at ``rate_hz`` (below :data:`TUNED_HZ`): the time-outs that
+        count missed frames (tentative, coasting, lost) stretched to the same frame counts."""
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0, not {rate_hz!r}")
+        k = max(1.0, cls.TUNED_HZ / rate_hz)
+        for name, default in (("tentative_timeout_s", 0.05), ("coast_after_s", 0.07),
+                              ("lost_after_s", 0.2)):
+            params.setdefault(name, default * k)
+        return cls(**params)
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> None:
@@ -371,7 +398,8 @@ class Tracker:
         rows, cols, zmeas, innov, s, d2 = self._associate(fused, stamp_ns)
         old = self.n_tracks
         self._correct(rows, cols, innov, s, d2, fused, stamp_ns)
-        self._birth(fused, cols, stamp_ns)
+        self._birth(fused, cols, stamp_ns, known_poses or {})
+        self._follow_known(known_poses or {}, stamp_ns)
         alive = self._age(stamp_ns)
         if self._window is not None:
             self._smooth(dt, decay, q, old, rows, cols, zmeas, fused, alive, stamp_ns)
@@ -565,8 +593,33 @@ class Tracker:
         d = points[:, None, :] - seen[None, :, :]
         return (d[..., 0] ** 2 + d[..., 1] ** 2 < self.min_separation_m**2).any(axis=1)
 
-    def _birth(self, fused: _Fused, cols: NDArray[np.intp], stamp_ns: int) -> int:
-        """Tentative tracks for unassigned detections not on top of a seen (not lost) track."""
+    def _labelled_rows(self, poses: Mapping[str, tuple[float, float]]
+                       ) -> list[tuple[int, float, float]]:
+        """(row, x, y) of every known pose whose name labels a track within ``max_gate_m``
+        of it (a pose farther away is a relocalised robot: its old track is left to die)."""
+        out = []
+        for name, (px, py) in poses.items():
+            tid = self.labels_.get(name)
+            row = np.nonzero(self.ids_ == tid)[0] if tid is not None else []
+            if len(row) and math.hypot(self.x_[row[0], 0] - px,
+                                       self.x_[row[0], 1] - py) <= self.max_gate_m:
+                out.append((int(row[0]), px, py))
+        return out
+
+    def _follow_known(self, poses: Mapping[str, tuple[float, float]], stamp_ns: int) -> None:
+        """A self-localised agent's track is where it says it is: its pose is a measurement
+        better than any detection (a robot moving in steps would otherwise outrun the gate,
+        leave its track coasting and be born again under new ids)."""
+        for row, px, py in self._labelled_rows(poses):
+            self.x_[row, :2] = (px, py)
+            self.last_hit_ns_[row] = stamp_ns
+            if self.status_[row] == LOST:
+                self.status_[row] = CONFIRMED
+
+    def _birth(self, fused: _Fused, cols: NDArray[np.intp], stamp_ns: int,
+               poses: Mapping[str, tuple[float, float]]) -> int:
+        """Tentative tracks for unassigned detections not on top of a seen (not lost) track,
+        nor within ``agent_clear_m`` of an agent that has its track."""
         k = len(fused.z)
         free = np.ones(k, bool)
         free[cols] = False
@@ -574,6 +627,8 @@ class Tracker:
         if len(new) == 0:
             return 0
         new = new[~self._near_seen(fused.z[new])]
+        for _, px, py in self._labelled_rows(poses):
+            new = new[np.hypot(fused.z[new, 0] - px, fused.z[new, 1] - py) > self.agent_clear_m]
         # two new detections closer than min_separation_m: only the first is born
         taken: list[int] = []
         for j in new.tolist():
@@ -619,6 +674,10 @@ class Tracker:
         dead = ((status == TENTATIVE) & (since > self.tentative_timeout_s)) | (
             (status == LOST) & (since > self.lost_after_s + self.delete_after_s)
         )
+        if len(self.exits):
+            d = self.x_[:, None, :2] - self.exits[None, :, :]
+            gone = (d[..., 0] ** 2 + d[..., 1] ** 2 <= self.exit_radius_m**2).any(axis=1)
+            dead |= (status == LOST) & gone
         return ~dead
 
     def _label(self, poses: Mapping[str, tuple[float, float]]) -> None:

@@ -69,6 +69,8 @@ def simulate_to_mcap(
     interactions: int,
     seed: int = 0,
     depth: bool = False,
+    detections: bool = False,
+    in_view_only: bool = False,
     rate_hz: float | None = None,
     keep_frames: bool = False,
     progress: bool = True,
@@ -76,11 +78,14 @@ def simulate_to_mcap(
     installed: Site | None = None,
 ) -> BatchResult:
     """Simulate and record; tracks at ``rate_hz`` (default 10 Hz, 30 Hz with depth); depth
-    rendered from ``installed``'s sensor poses when given (an installation error)."""
+    rendered from ``installed``'s sensor poses when given (an installation error).
+    ``detections``: each sensor's detections from the detection-level sensor model;
+    ``in_view_only``: depth only of sensors with someone in view (after a warm-up)."""
     rate_hz = rate_hz or (30.0 if depth else 10.0)
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
     encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed,
-                           installed=installed)
+                           installed=installed, detections=detections,
+                           in_view_only=in_view_only)
     sequencer = Sequencer()
     result = BatchResult([], interactions, 0.0, 0)
     metadata = {
@@ -88,6 +93,7 @@ def simulate_to_mcap(
         "seed": str(seed),
         "interactions": str(interactions),
         "depth": str(depth),
+        "detections": str(detections),
         "rate_hz": str(rate_hz),
         "simulator": f"netrobot {__version__}",
     }

@@ -48,8 +48,13 @@ class RobotWorld(Service):
     def __init__(self, session: zenoh.Session, scenario: Scenario,
                  plans: Sequence[CustomerPlan], *, robot_id: str = ROBOT_ID, seed: int = 0,
                  speed: float = 1.0, rate_hz: float = 10.0, depth: bool = False,
-                 start_delay_s: float = 1.0, max_s: float = 900.0,
-                 perception_tracks: bool = True, **kwargs: object) -> None:
+                 detections: bool = False, start_delay_s: float = 1.0, max_s: float = 900.0,
+                 perception_tracks: bool = False, **kwargs: object) -> None:
+        """``depth``: the ceiling sensors' depth (of sensors with someone in view, after the
+        empty shop's warm-up frames), for detector services; ``detections``: each sensor's
+        detections from the detection-level sensor model, for a tracker service;
+        ``perception_tracks``: copies of the true tracks as ``perception/track`` (a perfect
+        tracker, for tests of the robot alone)."""
         kwargs.setdefault("site", scenario.site)
         super().__init__(session, **kwargs)  # type: ignore[arg-type]
         self.scenario = scenario
@@ -65,8 +70,10 @@ class RobotWorld(Service):
         self.frames: list[Frame] = []
         self.sim.run_script(robot_shop_day(self.sim, self.hearing, list(plans),
                                            log=self.exchanges))
+        self.rate_hz = rate_hz
         self.encoder = FrameEncoder(scenario, site=self.site, depth=depth, seed=seed,
-                                    epoch_ns=time.time_ns())
+                                    epoch_ns=time.time_ns(), detections=detections,
+                                    in_view_only=depth)
         self._lock = threading.Lock()
         self._state: RobotState | None = None
         self.finished = threading.Event()
@@ -115,13 +122,22 @@ class RobotWorld(Service):
 
     def _run(self) -> None:
         try:
-            if not self.wait(self.start_delay_s):
+            if not self.wait(self.start_delay_s) and not self._warm_up():
                 publish_paced(self, self._frames(), self.encoder, self.speed, self._publish)
         except BaseException as exc:  # reported by wait_finished
             self.error = exc
             raise
         finally:
             self.finished.set()
+
+    def _warm_up(self) -> bool:
+        """The empty shop's depth frames first, a few ms apart so that a detector (which
+        follows only the newest frame) sees each; True if stopped meanwhile."""
+        for keyed in self.encoder.warm_up(0.0, self.rate_hz):
+            publish_keyed(self, keyed)
+            if self.wait(0.005):
+                return True
+        return False
 
     def wait_finished(self, timeout: float | None = None) -> bool:
         done = self.finished.wait(timeout)

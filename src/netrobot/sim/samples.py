@@ -24,12 +24,16 @@ from netrobot.messages import (
     Sample,
     TrueUtterance,
 )
-from netrobot.shop.site import Site
+from netrobot.shop.site import Sensor, Site
 from netrobot.sim.depth import DepthRenderer, PersonPose
+from netrobot.sim.detections import DetectionErrors, DetectionModel
 from netrobot.sim.scenario import Scenario
 from netrobot.sim.world import Frame, Utterance
 
 SOURCE = "simulator"
+WARMUP_FRAMES = 40
+"""Frames every sensor renders before ``in_view_only`` skips any: a detector learns the
+empty shop's background from its first frames."""
 DEFAULT_EPOCH_NS = 1_767_225_600 * 10**9  # 2026-01-01T00:00:00Z: deterministic stamps
 
 
@@ -59,14 +63,29 @@ class FrameEncoder:
     installed: Site | None = None
     """The site as truly installed (:mod:`netrobot.sim.installation`): depth is rendered
     from its sensor poses; None renders from the scenario's site file."""
+    detections: bool = False
+    """Also publish each sensor's detections from the detection-level sensor model
+    (:mod:`netrobot.sim.detections`), as a detector per sensor would."""
+    detection_errors: DetectionErrors | None = None
+    in_view_only: bool = False
+    """Render depth only for sensors with someone in view (for batch perception)."""
     _pending: list[Utterance] = field(default_factory=list)
     _renderers: list[DepthRenderer] = field(default_factory=list)
+    _detectors: list[DetectionModel] = field(default_factory=list)
+    _rendered: int = 0
 
     def __post_init__(self) -> None:
+        site = self.scenario.site
         if self.depth:
-            site = self.installed or self.scenario.site
-            self._renderers = [DepthRenderer(site, sensor, seed=self.seed + i)
-                               for i, sensor in enumerate(site.sensors)]
+            rendered = self.installed or site
+            self._renderers = [DepthRenderer(rendered, sensor, seed=self.seed + i)
+                               for i, sensor in enumerate(rendered.sensors)]
+        if self.detections or self.in_view_only:
+            self._detectors = [
+                DetectionModel(site, sensor, errors=self.detection_errors,
+                               seed=self.seed + 1000 + i)
+                for i, sensor in enumerate(site.sensors)
+            ]
 
     def ns(self, t_s: float) -> int:
         return self.epoch_ns + round(t_s * 1e9)
@@ -117,28 +136,46 @@ class FrameEncoder:
                 ),
             )  # type: ignore[arg-type]
         yield from self._sent_utterances(frame.t_s)
+        poses = [
+            PersonPose(p.x, p.y, p.heading, p.height_m, p.shoulder_width_m)
+            for p in frame.people
+        ]
+        if self.detections:
+            for model in self._detectors:
+                message = model.detect(poses, stamp)
+                if message is not None:
+                    yield Keyed(self._key("perception", "detections", model.sensor.id),
+                                message)
         if self._renderers:
-            poses = [
-                PersonPose(p.x, p.y, p.heading, p.height_m, p.shoulder_width_m)
-                for p in frame.people
-            ]
-            for renderer in self._renderers:
+            self._rendered += 1
+            for i, renderer in enumerate(self._renderers):
+                if (self.in_view_only and self._rendered > WARMUP_FRAMES
+                        and not self._detectors[i].in_view(poses)):
+                    continue
                 pixels = renderer.render(poses)
                 if pixels is None:
                     continue  # the sensor dropped this frame
-                sensor = renderer.sensor
-                yield Keyed(
-                    self._key("perception", "depth", sensor.id),
-                    DepthFrame(
-                        stamp_ns=stamp,
-                        frame_id=sensor.id,
-                        source=sensor.id,
-                        seq=0,
-                        width=sensor.width,
-                        height=sensor.height,
-                    ),
-                    pixels,
-                )
+                yield self._depth(renderer.sensor, stamp, pixels)
+
+    def warm_up(self, t_s: float, rate_hz: float) -> Iterator[Keyed]:
+        """:data:`WARMUP_FRAMES` depth frames of every sensor of the empty shop, stamped at
+        ``rate_hz`` just before ``t_s``: the sensors were on before the shop opened, so the
+        detectors learn the background without the people (and the robot) already in it."""
+        for i in range(WARMUP_FRAMES):
+            stamp = self.ns(t_s - (WARMUP_FRAMES - i) / rate_hz)
+            for renderer in self._renderers:
+                pixels = renderer.render([])
+                if pixels is not None:
+                    yield self._depth(renderer.sensor, stamp, pixels)
+        self._rendered = WARMUP_FRAMES
+
+    def _depth(self, sensor: Sensor, stamp: int, pixels: np.ndarray) -> Keyed:
+        return Keyed(
+            self._key("perception", "depth", sensor.id),
+            DepthFrame(stamp_ns=stamp, frame_id=sensor.id, source=sensor.id, seq=0,
+                       width=sensor.width, height=sensor.height),
+            pixels,
+        )
 
     def _formation(self, frame: Frame, header: dict) -> FormationState:
         f = frame.formation
