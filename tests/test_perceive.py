@@ -13,7 +13,7 @@ import pytest
 from helpers import wait_until
 
 from netrobot import codec, keys
-from netrobot.bus.pubsub import subscribe_samples
+from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.clock import ServiceClock
 from netrobot.messages import DepthFrame, PersonDetections, PersonTrack
 from netrobot.perception.detector import PersonDetector
@@ -102,7 +102,12 @@ def _replay_live(recording, player_peer, service_peer, viewer_peer):
     tracker = TrackerService(service_peer, tracker_for(SHOP, RATE_HZ), site=SHOP.name,
                              clock=replay)
     with detectors[0], detectors[1], tracker:
-        time.sleep(0.5)  # the services' subscriptions reach the player's peer
+        for s in SHOP.sensors:  # every detector's subscription has reached the player's peer
+            probe = SamplePublisher(player_peer, keys.key("perception", "depth", s.id,
+                                                          site=SHOP.name),
+                                    DepthFrame.schema_name, source="test")
+            assert probe.wait_for_subscribers(), f"no detector follows {s.id}"
+            probe.undeclare()
         stats = Player(player_peer, [recording], PlayOptions(rate=REPLAY_RATE)).run()
         assert stats.published == 240
         wait_until(lambda: len(got["detections"]) >= 240, timeout=120, what="live detections")
