@@ -144,6 +144,13 @@ EXAMPLES: dict[str, m.Sample] = {
         m.InteractionEvent(**HEADER, interaction_id="i-1", track_id=17, role="customer",
                            event="motion_start", place_from="door", place_to="sony",
                            shopkeeper_style="proactive"),
+        m.Skeleton(**HEADER, sensor_id="kinect-1", body_id=2, track_id=17, joints=[
+            m.Joint(name="head", x=1.0, y=2.0, z=1.6, confidence=1.0),
+            m.Joint(name="hand_right", x=1.3, y=2.1, z=1.2, confidence=0.67)]),
+        m.Gesture(**HEADER, track_id=17, gesture="point", confidence=0.9,
+                  start_ns=T0 - 1_000_000_000, end_ns=T0, target=SHELF, log_likelihood=-3.5),
+        m.Attention(**HEADER, track_id=17, attending="robot", since_ns=T0,
+                    target_track_id=3, angle_rad=0.1),
     ]
 }
 

@@ -294,6 +294,73 @@ class ModelAnnouncement(Sample, frozen=True):
     metrics: Annotated[dict[Ident, Figure], msgspec.Meta(max_length=1024)] = {}
 
 
+JointName = Literal[
+    "head", "nose", "neck", "chest", "pelvis",
+    "shoulder_left", "elbow_left", "hand_left", "shoulder_right", "elbow_right", "hand_right",
+    "hip_left", "knee_left", "foot_left", "hip_right", "knee_right", "foot_right",
+]
+"""The body joints of a :class:`Skeleton`: the common part of the Azure Kinect / Orbbec
+body-tracking joint set (32 joints) and OpenNI's 15 (see ``docs/skeletons.md``)."""
+
+
+class Joint(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """One tracked body joint in the shop frame (metres, z up from the floor)."""
+
+    name: JointName
+    x: Metres
+    y: Metres
+    z: Metres
+    confidence: Unit
+    """0: not seen (predicted), 1: seen clearly (Azure Kinect NONE/LOW/MEDIUM/HIGH map to
+    0, 0.33, 0.67, 1; OpenNI's confidence is already 0-1)."""
+
+
+class Skeleton(Sample, frozen=True):
+    """One body seen by a body-tracking sensor, its joints in the shop frame."""
+
+    schema_name: ClassVar[str] = "netrobot.Skeleton"
+    sensor_id: KeyPart
+    body_id: Count
+    """The sensor SDK's own body id (stable while the SDK keeps the body)."""
+    joints: Annotated[list[Joint], msgspec.Meta(max_length=64)]
+    track_id: TrackId | None = None
+    """The fused person track this body belongs to, when known."""
+
+
+GestureKind = Literal["nod", "shake", "point", "none"]
+
+
+class Gesture(Sample, frozen=True):
+    """A recognised body gesture of one person (``none``: the last gesture is over)."""
+
+    schema_name: ClassVar[str] = "netrobot.Gesture"
+    track_id: TrackId
+    gesture: GestureKind
+    confidence: Unit
+    start_ns: Stamp
+    end_ns: Stamp
+    target: Location | None = None
+    """What a pointing gesture points at (a product display), when it meets one."""
+    log_likelihood: Figure | None = None
+    """Per frame, of the winning model (the rejection thresholds' scale)."""
+
+
+AttentionKind = Literal["robot", "shopkeeper", "product", "none"]
+
+
+class Attention(Sample, frozen=True):
+    """What one person's head faces: the robot, the shopkeeper, a product, or nothing."""
+
+    schema_name: ClassVar[str] = "netrobot.Attention"
+    track_id: TrackId
+    attending: AttentionKind
+    since_ns: Stamp
+    target: Location | None = None
+    target_track_id: TrackId | None = None
+    angle_rad: Radians | None = None
+    """Between the head's direction and the target's."""
+
+
 class TrueUtterance(Sample, frozen=True):
     """Simulator ground truth of one utterance: what was said, and what the phone heard."""
 
@@ -343,5 +410,8 @@ SAMPLE_TYPES: dict[str, type[Sample]] = {
         ModelAnnouncement,
         TrueUtterance,
         InteractionEvent,
+        Skeleton,
+        Gesture,
+        Attention,
     )
 }

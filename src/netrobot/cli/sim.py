@@ -44,6 +44,12 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
     show_default=True,
     help="Render ceiling depth frames (slower; ground-truth tracks are always there).",
 )
+@click.option(
+    "--skeletons/--no-skeletons",
+    default=False,
+    show_default=True,
+    help="Also body-tracking skeletons (perception/skeleton/<sensor>): heads, arms, gestures.",
+)
 @click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with depth).")
 @click.option("--installation-error", is_flag=True,
               help="Render depth from sensor poses off the site file's by a seeded installation "
@@ -74,6 +80,7 @@ def simulate(
     seed: int,
     output: Path,
     depth: bool,
+    skeletons: bool,
     rate_hz: float | None,
     installation_error: bool,
     plot_path: Path | None,
@@ -95,7 +102,8 @@ def simulate(
     if site is not None:
         shop = shop.in_site(load_site(site))
     if live:
-        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings, service)
+        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings,
+                  dict(service, skeletons=skeletons))
         return
     from netrobot.sim.batch import simulate_to_mcap
     from netrobot.sim.installation import installed_site
@@ -106,6 +114,7 @@ def simulate(
         interactions=interactions,
         seed=seed,
         depth=depth,
+        skeletons=skeletons,
         rate_hz=rate_hz,
         keep_frames=plot_path is not None,
         installed=installed_site(shop.site, seed=seed) if installation_error else None,

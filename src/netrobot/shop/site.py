@@ -185,6 +185,14 @@ class Site(_Spec, kw_only=True):
     def product(self, product_id: str) -> Product:
         return next(p for p in self.products if p.id == product_id)
 
+    def display(self, product_id: str) -> Display:
+        """The display of ``product_id``; a :class:`ConfigError` listing the known ones if none."""
+        for display in self.displays:
+            if display.product == product_id:
+                return display
+        known = ", ".join(d.product for d in self.displays)
+        raise ConfigError(f"no display of {product_id!r} in site {self.name!r}; known: {known}")
+
     def sensor(self, sensor_id: str) -> Sensor:
         """The sensor ``sensor_id``; a :class:`ConfigError` listing the known ones if none."""
         for sensor in self.sensors:

@@ -69,6 +69,7 @@ def simulate_to_mcap(
     interactions: int,
     seed: int = 0,
     depth: bool = False,
+    skeletons: bool = False,
     rate_hz: float | None = None,
     keep_frames: bool = False,
     progress: bool = True,
@@ -80,7 +81,7 @@ def simulate_to_mcap(
     rate_hz = rate_hz or (30.0 if depth else 10.0)
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
     encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed,
-                           installed=installed)
+                           installed=installed, skeletons=skeletons)
     sequencer = Sequencer()
     result = BatchResult([], interactions, 0.0, 0)
     metadata = {
@@ -88,6 +89,7 @@ def simulate_to_mcap(
         "seed": str(seed),
         "interactions": str(interactions),
         "depth": str(depth),
+        "skeletons": str(skeletons),
         "rate_hz": str(rate_hz),
         "simulator": f"netrobot {__version__}",
     }

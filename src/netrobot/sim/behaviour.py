@@ -94,6 +94,35 @@ def _go_present(sim: Simulation, shopkeeper: Person, customer: Person, display: 
     sim.walk(shopkeeper, display.product, xy=spot, facing=heading)
     yield _arrived(shopkeeper, customer)
     sim.set_formation("present_object", display.product, customer, shopkeeper)
+    sim.look(customer, shopkeeper)
+
+
+def product_point(display: Display) -> tuple[float, float, float]:
+    """Where the product on a display is (its table's centre, on the table top)."""
+    return (display.table.x, display.table.y, display.table.height + 0.1)
+
+
+def idle_motion(sim: Simulation, person: Person) -> None:
+    """Sometimes a movement that is no gesture (a glance aside, looking down, a hand to the
+    face): what a recogniser must not take for a nod, shake or pointing."""
+    rng = sim.body_rng
+    if rng.random() < sim.scenario.behaviour.p_idle_motion:
+        kind = ("glance", "look_down", "touch_face")[int(rng.integers(3))]
+        sim.cue(person, kind, side=1.0 if rng.random() < 0.5 else -1.0)  # type: ignore[arg-type]
+
+
+def decline(sim: Simulation, customer: Person) -> tuple[bool, float]:
+    """How a customer declines: ``(with words, seconds of head shake)`` (0: no shake)."""
+    b, rng = sim.scenario.behaviour, sim.body_rng
+    if rng.random() >= b.p_shake_decline:
+        return True, 0.0
+    return rng.random() >= b.p_silent_decline, sim.cue(customer, "shake")
+
+
+def ask_with_body(sim: Simulation, customer: Person, display: Display) -> None:
+    """A question sometimes comes with pointing at the product (and a look at it)."""
+    if sim.body_rng.random() < sim.scenario.behaviour.p_point_question:
+        sim.cue(customer, "point", target=product_point(display))
 
 
 def _go_home(sim: Simulation, shopkeeper: Person, customer: Person) -> Script:
@@ -127,6 +156,8 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
         if engaged:
             yield from _go_present(sim, shopkeeper, customer, display)
         yield _arrived(customer)
+        sim.look(customer, product_point(display))
+        idle_motion(sim, customer)
         if not engaged:
             browse = draw(b.browse_s, rng)
             if style == "proactive" and not declined:
@@ -139,12 +170,17 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
                 yield from _turn(sim, shopkeeper, offer, "offer_help", product)
                 if rng.random() < b.p_decline_help:
                     declined = True
-                    yield from _turn(
-                        sim, customer, _pick(rng, dialogue.customer_declines), "decline", product
-                    )
+                    words, shaking = decline(sim, customer)
+                    if words:
+                        yield from _turn(sim, customer, _pick(rng, dialogue.customer_declines),
+                                         "decline", product)
+                    else:  # a head shake and no words
+                        yield shaking + 0.8
                     yield from _go_home(sim, shopkeeper, customer)
                     yield browse
                     continue
+                if sim.body_rng.random() < b.p_nod_accept:
+                    sim.cue(customer, "nod")
                 yield from _turn(
                     sim, customer, _pick(rng, dialogue.customer_accepts), "accept", product
                 )
@@ -166,6 +202,7 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
             yield from _turn(sim, shopkeeper, intro, "introduce", product)
         for _ in range(max(1, round(draw(b.questions_per_product, rng)))):
             intent = dialogue.intents[int(rng.integers(len(dialogue.intents)))]
+            ask_with_body(sim, customer, display)
             yield from _turn(sim, customer, _pick(rng, intent.paraphrases), intent.id, product)
             answer = _fill(_pick(rng, intent.answers), scenario, product)
             yield from _turn(sim, shopkeeper, answer, f"answer:{intent.id}", product)
@@ -206,6 +243,7 @@ def _leave(sim: Simulation, shopkeeper: Person, customer: Person, engaged: bool)
         yield from _turn(sim, customer, _pick(rng, dialogue.customer_farewells), "farewell")
         yield from _turn(sim, shopkeeper, _pick(rng, dialogue.shopkeeper_farewells), "farewell")
     door = sim.scenario.site.room.door
+    sim.look(customer, None)
     sim.walk(customer, door.name, xy=free_spot_near(sim, door.name, customer),
              facing=math.radians(door.facing_deg) + math.pi)
     sim.set_formation("waiting", None, customer, shopkeeper)

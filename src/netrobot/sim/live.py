@@ -59,6 +59,7 @@ class LiveSimulator(Service):
         interactions: int,
         seed: int = 0,
         depth: bool = True,
+        skeletons: bool = True,
         speed: float = 1.0,
         rate_hz: float | None = None,
         **kwargs: object,
@@ -69,8 +70,8 @@ class LiveSimulator(Service):
         self.sim = Simulation(scenario, seed=seed, dt=1.0 / (rate_hz or (30.0 if depth else 10.0)))
         self.sim.run_script(shop_day(self.sim, interactions))
         self.encoder = FrameEncoder(
-            scenario, site=self.site, depth=depth, seed=seed, epoch_ns=time.time_ns()
-        )
+            scenario, site=self.site, depth=depth, seed=seed, epoch_ns=time.time_ns(),
+            skeletons=skeletons)
         self.finished = threading.Event()
 
     def setup(self) -> None:

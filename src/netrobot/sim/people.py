@@ -21,6 +21,7 @@ import numpy as np
 from netrobot.geometry import wrap_angle
 from netrobot.messages import Role
 from netrobot.shop.navigation import FloorGrid, plan_path
+from netrobot.sim.body import Body
 from netrobot.sim.scenario import Behaviour, Distribution
 
 WAYPOINT_REACHED_M = 0.15
@@ -72,6 +73,8 @@ class Person:
     sway_x: float = 0.0
     sway_y: float = 0.0
     blocked_s: float = 0.0
+    body: Body = field(default_factory=Body)
+    """Head and arms (:mod:`netrobot.sim.body`): where the person looks, their gestures."""
 
     @classmethod
     def draw(

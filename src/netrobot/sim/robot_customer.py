@@ -22,10 +22,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
-from netrobot.sim.behaviour import _door_clear, _pick, free_spot_near
+from netrobot.sim.behaviour import _door_clear, _pick, free_spot_near, idle_motion, product_point
 from netrobot.sim.people import Neighbour, Person, draw
 from netrobot.sim.scenario import Behaviour, Scenario
 from netrobot.sim.world import Script, Simulation
@@ -105,6 +106,11 @@ class Visit:
     decline: bool = False
     """Decline the robot's offer of help here (and ask nothing)."""
     browse_s: float = 2.0
+    decline_by: Literal["words", "shake", "silent_shake"] = "words"
+    """How: in words, in words with a head shake, or by a head shake alone."""
+    point_at: str | None = None
+    """Ask the questions about this other product, pointing at it from here ("how much is
+    that one?")."""
 
 
 @dataclass(frozen=True)
@@ -148,19 +154,34 @@ def _paraphrase(scenario: Scenario, intent_id: str, rng: np.random.Generator) ->
     return _pick(rng, list(intent.paraphrases))
 
 
-def _ask(sim: Simulation, customer: Person, hearing: RobotHearing, text: str, intent: str,
-         product: str | None, log: list[Exchange], timeout_s: float) -> Script:
-    """Say ``text``, wait for the robot to answer (or the timeout), note the exchange."""
+def _ask(sim: Simulation, customer: Person, hearing: RobotHearing, text: str | None,
+         intent: str, product: str | None, log: list[Exchange], timeout_s: float,
+         cue_s: float = 0.0) -> Script:
+    """Say ``text`` (None: only the body speaks, for ``cue_s`` seconds), wait for the robot
+    to answer (or the timeout), note the exchange."""
     t0 = sim.t
-    sim.say(customer, text, intent, product)
+    if text is None:
+        yield cue_s
+    else:
+        sim.say(customer, text, intent, product)
     yield lambda: sim.t >= customer.speaking_until
     deadline = sim.t + timeout_s
     yield lambda: bool(hearing.since(t0)) or sim.t >= deadline
     replies = hearing.since(t0)
-    log.append(Exchange(t0, product, intent, text, replies))
+    log.append(Exchange(t0, product, intent, text or "", replies))
     if replies:  # let the robot finish its sentence, then react
         yield lambda: sim.t >= deadline or not _robot_speaking(sim)
         yield draw(sim.scenario.behaviour.reaction_delay_s, sim.rng)
+
+
+def deictic(text: str) -> str:
+    """A question about the product in front of one made about the one pointed at:
+    "how much is this" -> "how much is that one"."""
+    for near, far in ((" this one", " that one"), (" this camera", " that one"),
+                      (" this", " that one"), (" it", " that one")):
+        if near in f" {text}":
+            return f" {text}".replace(near, far, 1).strip()
+    return f"{text} that one"
 
 
 def _robot_speaking(sim: Simulation) -> bool:
@@ -186,6 +207,8 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
         walked = sim.t  # an offer made while the customer walks over counts
         sim.walk(customer, product, xy=free_spot_near(sim, product, customer))
         yield lambda: not customer.walking
+        sim.look(customer, next((p for p in sim.people.values() if isinstance(p, RobotBody)),
+                                None))
         if not engaged:
             deadline = sim.t + offer_wait_s
             yield lambda t=walked, d=deadline: bool(hearing.since(t)) or sim.t >= d
@@ -195,8 +218,13 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
                 yield draw(scenario.behaviour.reaction_delay_s, rng)
             if visit.decline:
                 if offered:
-                    yield from _ask(sim, customer, hearing, _pick(rng, dialogue.customer_declines),
-                                    "decline", product, log, reply_timeout_s / 2)
+                    shake = (sim.cue(customer, "shake") if visit.decline_by != "words"
+                             else 0.0)
+                    words = (None if visit.decline_by == "silent_shake"
+                             else _pick(rng, dialogue.customer_declines))
+                    yield from _ask(sim, customer, hearing, words, "decline", product, log,
+                                    reply_timeout_s / 2, cue_s=shake)
+                idle_motion(sim, customer)
                 yield visit.browse_s
                 continue
             if offered:
@@ -206,9 +234,13 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
                 yield from _ask(sim, customer, hearing, _pick(rng, dialogue.customer_calls),
                                 "call", product, log, reply_timeout_s)
             engaged = bool(visit.questions) or offered
+        asked = visit.point_at or product
         for intent in visit.questions:
-            yield from _ask(sim, customer, hearing, _paraphrase(scenario, intent, rng), intent,
-                            product, log, reply_timeout_s)
+            text = _paraphrase(scenario, intent, rng)
+            if visit.point_at is not None:
+                sim.cue(customer, "point", target=product_point(scenario.site.display(asked)))
+                text = deictic(text)
+            yield from _ask(sim, customer, hearing, text, intent, asked, log, reply_timeout_s)
         yield visit.browse_s
     if plan.farewell and engaged:
         yield from _ask(sim, customer, hearing, _pick(rng, dialogue.customer_farewells),

@@ -48,6 +48,7 @@ class RobotWorld(Service):
     def __init__(self, session: zenoh.Session, scenario: Scenario,
                  plans: Sequence[CustomerPlan], *, robot_id: str = ROBOT_ID, seed: int = 0,
                  speed: float = 1.0, rate_hz: float = 10.0, depth: bool = False,
+                 skeletons: bool = True,
                  start_delay_s: float = 1.0, max_s: float = 900.0,
                  perception_tracks: bool = True, **kwargs: object) -> None:
         kwargs.setdefault("site", scenario.site)
@@ -66,7 +67,7 @@ class RobotWorld(Service):
         self.sim.run_script(robot_shop_day(self.sim, self.hearing, list(plans),
                                            log=self.exchanges))
         self.encoder = FrameEncoder(scenario, site=self.site, depth=depth, seed=seed,
-                                    epoch_ns=time.time_ns())
+                                    epoch_ns=time.time_ns(), skeletons=skeletons)
         self._lock = threading.Lock()
         self._state: RobotState | None = None
         self.finished = threading.Event()

@@ -19,12 +19,15 @@ from netrobot.messages import (
     DepthFrame,
     FormationState,
     InteractionEvent,
+    Joint,
     Location,
     PersonTrack,
     Sample,
+    Skeleton,
     TrueUtterance,
 )
 from netrobot.shop.site import Site
+from netrobot.sim.body import joints, tracked
 from netrobot.sim.depth import DepthRenderer, PersonPose
 from netrobot.sim.scenario import Scenario
 from netrobot.sim.world import Frame, Utterance
@@ -55,6 +58,8 @@ class FrameEncoder:
     site: str = keys.DEFAULT_SITE
     epoch_ns: int = DEFAULT_EPOCH_NS
     depth: bool = False
+    skeletons: bool = False
+    """Also publish body-tracking skeletons (``perception/skeleton/<sensor>``)."""
     seed: int = 0
     installed: Site | None = None
     """The site as truly installed (:mod:`netrobot.sim.installation`): depth is rendered
@@ -63,6 +68,7 @@ class FrameEncoder:
     _renderers: list[DepthRenderer] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        self._joint_rng = np.random.default_rng(self.seed + 7919)
         if self.depth:
             site = self.installed or self.scenario.site
             self._renderers = [DepthRenderer(site, sensor, seed=self.seed + i)
@@ -117,6 +123,8 @@ class FrameEncoder:
                 ),
             )  # type: ignore[arg-type]
         yield from self._sent_utterances(frame.t_s)
+        if self.skeletons:
+            yield from self._skeletons(frame, stamp)
         if self._renderers:
             poses = [
                 PersonPose(p.x, p.y, p.heading, p.height_m, p.shoulder_width_m)
@@ -139,6 +147,23 @@ class FrameEncoder:
                     ),
                     pixels,
                 )
+
+    def _skeletons(self, frame: Frame, stamp: int) -> Iterator[Keyed]:
+        """Each person's skeleton from the ceiling sensor nearest them (a body tracker
+        running on it): joints with Kinect-like noise, the person's track id."""
+        sensors = self.scenario.site.sensors
+        for p in frame.people:
+            if p.body is None or not sensors:
+                continue
+            sensor = min(sensors, key=lambda s: math.hypot(s.x - p.x, s.y - p.y))
+            true = joints(p.x, p.y, p.heading, p.height_m, p.shoulder_width_m, p.body)
+            yield Keyed(
+                self._key("perception", "skeleton", sensor.id),
+                Skeleton(stamp_ns=stamp, frame_id="world", source=sensor.id, seq=0,
+                         sensor_id=sensor.id, body_id=p.id, track_id=p.id,
+                         joints=[Joint(name=n, x=x, y=y, z=z, confidence=c)  # type: ignore[arg-type]
+                                 for n, x, y, z, c in tracked(true, self._joint_rng)]),
+            )
 
     def _formation(self, frame: Frame, header: dict) -> FormationState:
         f = frame.formation

@@ -49,6 +49,15 @@ class Behaviour(_Spec, kw_only=True):
     questions_per_product: Distribution = Distribution(mean=2.5, sd=1.2, low=1, high=6)
     products_per_visit: Distribution = Distribution(mean=1.8, sd=0.8, low=1, high=3)
     p_customer_farewell: float = 0.7
+    p_shake_decline: float = 0.6
+    """A decline comes with a head shake ..."""
+    p_silent_decline: float = 0.4
+    """... and of those, this share has no words at all."""
+    p_nod_accept: float = 0.5
+    p_point_question: float = 0.3
+    """A question comes with pointing at the product asked about."""
+    p_idle_motion: float = 0.6
+    """While browsing, someone glances aside, looks down or raises a hand: no gesture."""
 
 
 class Intent(_Spec, kw_only=True):
@@ -155,7 +164,9 @@ def check(scenario: Scenario, origin: str = "scenario") -> Scenario:
     if not math.isclose(asr.correct + asr.minor + asr.nonsense, 1.0, abs_tol=1e-6):
         fail("asr", "correct + minor + nonsense must sum to 1")
     b = scenario.behaviour
-    for name in ("proactive_share", "p_decline_help", "p_wander", "p_customer_farewell"):
+    for name in ("proactive_share", "p_decline_help", "p_wander", "p_customer_farewell",
+                 "p_shake_decline", "p_silent_decline", "p_nod_accept", "p_point_question",
+                 "p_idle_motion"):
         if not 0 <= getattr(b, name) <= 1:
             fail(f"behaviour.{name}", "must be a probability in [0, 1]")
     for name in b.__struct_fields__:

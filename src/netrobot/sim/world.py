@@ -19,6 +19,7 @@ from netrobot.errors import SimulationError
 from netrobot.messages import FormationKind, Role
 from netrobot.shop.navigation import FloorGrid
 from netrobot.sim.asr import AsrErrorModel, Recognition, dialogue_vocabulary
+from netrobot.sim.body import Body, BodyPose, BodyStyle, CueKind
 from netrobot.sim.people import Neighbour, Person, draw
 from netrobot.sim.scenario import Scenario
 
@@ -80,6 +81,8 @@ class PersonSnapshot:
     shoulder_width_m: float
     walking: bool
     speaking: bool
+    body: BodyPose | None = None
+    """Head direction and arms (None: a body without them, such as the robot's)."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,9 @@ class Simulation:
 
     def __post_init__(self) -> None:
         root = np.random.default_rng(self.seed)
-        self.rng, self.asr_rng = root.spawn(2)
+        # spawned children are independent of how many there are: bodies (their styles,
+        # head motion and which cues people make) do not change the other streams
+        self.rng, self.asr_rng, self.body_rng = root.spawn(3)
         self.grid = FloorGrid.from_site(self.scenario.site)
         self.asr = AsrErrorModel(self.scenario.asr, dialogue_vocabulary(self.scenario))
         self._scripts: list[_Running] = []
@@ -128,6 +133,7 @@ class Simulation:
         person = Person.draw(self._next_id, role, spot.x, spot.y, self.scenario.behaviour, self.rng)
         person.heading = math.radians(spot.facing_deg)
         person.place = place
+        person.body = Body(BodyStyle.draw(self.body_rng))
         self._next_id += 1
         self.people[person.id] = person
         self._was_walking[person.id] = False
@@ -165,6 +171,20 @@ class Simulation:
     def set_formation(self, kind: FormationKind, target: str | None, *people: Person) -> None:
         if (kind, target) != (self.formation.kind, self.formation.target):
             self.formation = Formation(kind, target, tuple(p.id for p in people), self.t)
+
+    # -- bodies ------------------------------------------------------------------------------
+    def cue(self, person: Person, kind: CueKind, *,
+            target: tuple[float, float, float] | None = None, side: float = 1.0) -> float:
+        """Start a head or arm movement now (a nod, a shake, pointing at ``target``...);
+        returns its duration in seconds."""
+        cue = person.body.start(kind, self.t, target=target, rng=self.body_rng, side=side)
+        return cue.duration_s
+
+    def look(self, person: Person, target: Person | tuple[float, float, float] | None) -> None:
+        """Let ``person`` look at someone (their face), a point, or ahead (None)."""
+        if isinstance(target, Person):
+            target = (target.x, target.y, 0.93 * target.height_m)
+        person.body.look_at(target)
 
     # -- speech ------------------------------------------------------------------------------
     def say(self, person: Person, text: str, intent: str, product: str | None = None) -> float:
@@ -233,6 +253,8 @@ class Simulation:
         for person in everyone:
             others = [n for pid, n in seen.items() if pid != person.id] if person.path else None
             person.step(self.dt, self.scenario.behaviour, self.rng, others, self.grid)
+            person.body.step(self.dt, self.t, person.x, person.y, person.heading,
+                             person.height_m, self.body_rng)
             walking = person.walking
             if self._was_walking.get(person.id) and not walking:
                 self.emit(person, "stop", place_to=person.place)
@@ -259,6 +281,8 @@ class Simulation:
                     p.shoulder_width_m,
                     p.walking,
                     self.t < p.speaking_until,
+                    None if p.role == "robot" else
+                    p.body.pose(self.t, x, y, p.heading, p.height_m),
                 )
             )
         return tuple(out)
