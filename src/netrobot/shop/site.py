@@ -65,6 +65,11 @@ class Display(_Spec, kw_only=True):
     table: Box
     viewpoint: Place
 
+    @property
+    def product_point(self) -> tuple[float, float, float]:
+        """Where the product itself is: above its table's centre (what people point at)."""
+        return (self.table.x, self.table.y, self.table.height + 0.1)
+
 
 class Product(_Spec, kw_only=True):
     """A product and its attribute table (``price: 650 dollars``): what the robot states."""

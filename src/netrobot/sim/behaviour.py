@@ -97,11 +97,6 @@ def _go_present(sim: Simulation, shopkeeper: Person, customer: Person, display: 
     sim.look(customer, shopkeeper)
 
 
-def product_point(display: Display) -> tuple[float, float, float]:
-    """Where the product on a display is (its table's centre, on the table top)."""
-    return (display.table.x, display.table.y, display.table.height + 0.1)
-
-
 def idle_motion(sim: Simulation, person: Person) -> None:
     """Sometimes a movement that is no gesture (a glance aside, looking down, a hand to the
     face): what a recogniser must not take for a nod, shake or pointing."""
@@ -122,7 +117,7 @@ def decline(sim: Simulation, customer: Person) -> tuple[bool, float]:
 def ask_with_body(sim: Simulation, customer: Person, display: Display) -> None:
     """A question sometimes comes with pointing at the product (and a look at it)."""
     if sim.body_rng.random() < sim.scenario.behaviour.p_point_question:
-        sim.cue(customer, "point", target=product_point(display))
+        sim.cue(customer, "point", target=display.product_point)
 
 
 def _go_home(sim: Simulation, shopkeeper: Person, customer: Person) -> Script:
@@ -156,7 +151,7 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
         if engaged:
             yield from _go_present(sim, shopkeeper, customer, display)
         yield _arrived(customer)
-        sim.look(customer, product_point(display))
+        sim.look(customer, display.product_point)
         idle_motion(sim, customer)
         if not engaged:
             browse = draw(b.browse_s, rng)

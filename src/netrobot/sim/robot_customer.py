@@ -26,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 
-from netrobot.sim.behaviour import _door_clear, _pick, free_spot_near, idle_motion, product_point
+from netrobot.sim.behaviour import _door_clear, _pick, free_spot_near, idle_motion
 from netrobot.sim.people import Neighbour, Person, draw
 from netrobot.sim.scenario import Behaviour, Scenario
 from netrobot.sim.world import Script, Simulation
@@ -238,7 +238,7 @@ def robot_served_customer(sim: Simulation, hearing: RobotHearing, plan: Customer
         for intent in visit.questions:
             text = _paraphrase(scenario, intent, rng)
             if visit.point_at is not None:
-                sim.cue(customer, "point", target=product_point(scenario.site.display(asked)))
+                sim.cue(customer, "point", target=scenario.site.display(asked).product_point)
                 text = deictic(text)
             yield from _ask(sim, customer, hearing, text, intent, asked, log, reply_timeout_s)
         yield visit.browse_s
