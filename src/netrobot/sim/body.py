@@ -42,12 +42,15 @@ class BodyStyle:
     right_handed: bool = True
     head_tilt_rad: float = 0.0
     """Resting head pitch (positive up)."""
+    pose_bias_rad: float = 0.0
+    """How this person's held poses differ from everyone's (arm elevation and spread)."""
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> BodyStyle:
         return cls(amplitude=float(rng.uniform(0.6, 1.4)), tempo=float(rng.uniform(0.7, 1.4)),
                    right_handed=bool(rng.random() < 0.85),
-                   head_tilt_rad=float(rng.normal(0.0, math.radians(4))))
+                   head_tilt_rad=float(rng.normal(0.0, math.radians(4))),
+                   pose_bias_rad=float(rng.normal(0.0, math.radians(12))))
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,8 +210,10 @@ class Body:
         if cue.kind == "touch_face":  # hand up to the chin: a raised arm pointing at nothing
             return ArmPose(0.45 * raise_, heading, math.radians(60))
         yaw, elevation = POSES[int(cue.side) % len(POSES)][1 if other else 0]
-        return ArmPose(raise_, heading + yaw * (1 if cue.hand == "left" else -1) *
-                       (-1 if other else 1), elevation)
+        bias = self.style.pose_bias_rad
+        arm = "right" if (cue.hand == "right") != other else "left"
+        outwards = 1.0 if arm == "left" else -1.0
+        return ArmPose(raise_, heading + outwards * (yaw + 0.5 * bias), elevation + bias)
 
 
 POSES: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (
@@ -272,7 +277,7 @@ def joints(x: float, y: float, heading: float, height: float, shoulder_width: fl
 JOINT_NOISE_M = 0.012
 """Standard deviation of a clearly seen joint (Kinect v2 / Azure Kinect: about 1-2 cm)."""
 HAND_NOISE_M = 0.025
-HEAD_NOISE_M = 0.005
+HEAD_NOISE_M = 0.003
 """The head and nose joints (face tracking): a degree or two of head direction."""
 
 

@@ -36,6 +36,7 @@ class Clip:
     """The product pointed at."""
     pose: int | None = None
     repetitions: int = 0
+    """Movements made: nod or shake cycles, or cues of another kind."""
 
 
 def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Generator, *,
@@ -66,7 +67,7 @@ def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Gene
     lead = float(rng.uniform(*quiet_s))
     skeletons: list[Skeleton] = []
     start_s = end_s = lead
-    started = 0
+    started = cycles = 0
     noise = np.random.default_rng(int(rng.integers(2**31)))
     while True:
         if kind is not None and started < repeat and t >= end_s:
@@ -75,6 +76,7 @@ def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Gene
                 start_s = t
             end_s = cue.end_s
             started += 1
+            cycles += round(cue.cycles) if kind in ("nod", "shake") else 1
         if t > end_s + float(quiet_s[0]) and started >= (repeat if kind else 0):
             break
         body.step(dt, t, x, y, heading, height, noise)
@@ -88,7 +90,7 @@ def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Gene
         t += dt
     return Clip(user, kind, skeletons, EPOCH_NS + round(start_s * 1e9),
                 EPOCH_NS + round(end_s * 1e9), target_name, pose if kind == "pose" else None,
-                started)
+                cycles)
 
 
 def users(n: int, rng: np.random.Generator) -> list[BodyStyle]:
