@@ -1,5 +1,6 @@
-"""Poses taught by speech, as in the pose-teaching paper (``../shared/reference/pose-teaching.txt``):
-a teacher holds a pose and names it; the named frames train a classifier. Pure, no I/O.
+"""Poses taught by speech, as in the pose-teaching paper (``pose-teaching.txt`` in the
+shared references): a teacher holds a pose and names it; the named frames train a
+classifier. Pure, no I/O.
 
 * :func:`parse_command`: the grammar. ``"this is <label>"`` (also "this is a/an/the/called
   <label>", "that's <label>", "this pose is <label>") names what the teacher does now;
