@@ -46,10 +46,6 @@ class BodyCueService(Service):
         self.cues = BodyCues(recognizer, targets, source=self.instance)
 
     def setup(self) -> None:
-        if self.recognizer is not None:
-            from threadpoolctl import threadpool_limits
-
-            threadpool_limits(1)  # small matrices, many calls: BLAS threads only contend
         self.follow(keys.kind_expr(self.track_kind, "track", site=self.site), self._on_track)
         self.follow(keys.kind_expr("perception", "skeleton", site=self.site), self._on_skeleton)
 

@@ -120,6 +120,8 @@ class GestureRecognizer:
         included. The absolute threshold of each gesture is a low quantile of its own
         training windows' per-frame log-likelihood, less ``absolute_margin``.
         """
+        import hmmlearn.hmm  # noqa: F401 - loaded before the limit, so that it applies
+        import sklearn.mixture  # noqa: F401
         from threadpoolctl import threadpool_limits
 
         if len(windows) != len(labels):
@@ -233,6 +235,16 @@ class GestureEvent:
     """The body frames of the gesture's windows (pointing reads the arm from them)."""
 
 
+def single_threaded_blas() -> None:
+    """Let numpy's and scipy's BLAS use one thread from now on, process-wide: the models'
+    matrices are 6 x 6, and on a shared machine BLAS threads spend 10 ms per product
+    waiting for each other instead of 10 us computing."""
+    import hmmlearn.hmm  # noqa: F401 - every BLAS the scorer uses is loaded before the limit
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 @dataclass
 class GestureTracker:
     """One person's gestures as their body frames arrive (module docstring)."""
@@ -249,6 +261,9 @@ class GestureTracker:
     streak_: list[Decision] = field(default_factory=list)
     last_window_ns_: int = 0
     gesture_frames_: list[BodyFrame] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        single_threaded_blas()
 
     def reset(self) -> None:
         self.frames_.clear()
