@@ -229,12 +229,14 @@ class CustomerAction(Sample, frozen=True):
     action_id: Ident
     interaction_id: Ident
     customer_track_id: TrackId
-    trigger: Literal["speech", "motion_start", "stop", "yield"]
+    trigger: Literal["speech", "motion_start", "stop", "yield", "gesture"]
     """``yield``: the customer stood still in silence long enough to be answered."""
     formation: FormationKind
     speech_text: Text | None = None
     location: Location | None = None
     shopkeeper_location: Location | None = None
+    gesture: Literal["nod", "shake", "point"] | None = None
+    """A head nod or shake that was the action (or came with its speech)."""
 
 
 class RobotAction(Sample, frozen=True):

@@ -26,6 +26,8 @@ from netrobot.clock import ServiceClock
 from netrobot.demo.transcript import Transcript
 from netrobot.learning.model import ShopkeeperModel
 from netrobot.learning.services import BehaviourService, FormationService, SegmentationService
+from netrobot.perception.cue_service import BodyCueService
+from netrobot.perception.gestures import GestureRecognizer
 from netrobot.robot.client import RobotClient, RobotController
 from netrobot.service import Service
 from netrobot.shop.site import Site
@@ -59,11 +61,13 @@ def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
                 model: ShopkeeperModel | None, plans: Sequence[CustomerPlan], *,
                 speed: float = 4.0, seed: int = 0, robot_id: str = ROBOT_ID,
                 track_kind: str = "truth", site_source: str | Path | None = None,
+                gestures: GestureRecognizer | None = None,
                 **world_kwargs: object) -> Iterator[ClosedLoop]:
     """Every piece of the loop on ``sessions`` (one is enough; three spread them: world,
     robot, learned services), started; stopped on exit. ``site_source``: the site file the
     behaviour service reads its product table from while it runs (default: the
-    scenario's site as given)."""
+    scenario's site as given). With ``gestures``, the gesture service reads the simulated
+    skeletons and the behaviour service hears nods and shakes."""
     s_world, s_robot, s_learn = (list(sessions) * 3)[:3]
     site = scenario.site
     timeline = {"site": site, "clock": ServiceClock(speed=speed)}  # the simulated shop's
@@ -73,6 +77,8 @@ def closed_loop(sessions: Sequence[zenoh.Session], scenario: Scenario,
         BehaviourService(s_learn, model, robot_id=robot_id, track_kind=track_kind,
                          site_source=site_source, **timeline),
     ]
+    if gestures is not None:
+        services.append(BodyCueService(s_learn, gestures, track_kind=track_kind, **timeline))
     robot = make_robot(s_robot, site, model, robot_id=robot_id, speed=speed)
     world = RobotWorld(s_world, scenario, plans, robot_id=robot_id, seed=seed, speed=speed,
                        **world_kwargs)  # type: ignore[arg-type]

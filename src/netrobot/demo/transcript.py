@@ -65,6 +65,9 @@ class Transcript:
             motion = f"walks from {_place(action.location)}"
         elif action.trigger == "yield":
             motion = f"stands at {_place(action.location)} in silence"
+        elif action.gesture is not None:
+            motion = {"nod": "nods", "shake": "shakes their head"}.get(action.gesture,
+                                                                       action.gesture)
         with self._lock:
             scene = Scene(self._t(action.stamp_ns), action.speech_text, motion,
                           action_id=action.action_id)

@@ -62,13 +62,14 @@ from netrobot.learning.online import SHOP_SIDE, CustomerTurn, OnlineRows, Roles,
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
-from netrobot.messages import AsrUtterance, PersonTrack, SpeakerAssociation
+from netrobot.messages import AsrUtterance, Gesture, PersonTrack, SpeakerAssociation
 from netrobot.recording.reader import FileDamageHandler, read_messages
 from netrobot.shop.site import Site, load_site
 
 ROLES = ("customer", "shopkeeper")
-Observed = PersonTrack | AsrUtterance | SpeakerAssociation
-"""What the online builder reads, as recorded."""
+Observed = PersonTrack | AsrUtterance | SpeakerAssociation | Gesture
+"""What the online builder reads, as recorded (gestures: of a shop where the gesture service
+ran, or added by :func:`add_samples` from the recording's skeletons)."""
 STALE_S = 0.5
 """A track's last sample is its position for this long; after that the person is absent."""
 
@@ -160,7 +161,7 @@ def read_episode(
     paths = [Path(p) for p in paths]
     track_kind = "truth/track" if use_truth_tracks else "perception/track"
     topics = [f"{ROOT}/*/{track_kind}/*", f"{ROOT}/*/speech/utterance/*",
-              f"{ROOT}/*/speech/association/*"]
+              f"{ROOT}/*/speech/association/*", f"{ROOT}/*/behaviour/gesture/*"]
     raw: dict[int, list[tuple[int, float, float, float, str]]] = {}
     utterances: list[AsrUtterance] = []
     samples: list[Observed] = []
@@ -168,7 +169,7 @@ def read_episode(
     messages = read_messages(paths, topics=topics, include_invalid=False, on_damage=on_damage)
     for msg in tqdm(messages, disable=not progress, unit="msg", desc="reading"):
         sample = codec.decode_json(msg.data, msg.schema_name, key=msg.topic)
-        if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation):
+        if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation | Gesture):
             continue
         samples.append(sample)
         if isinstance(sample, PersonTrack):
@@ -196,6 +197,22 @@ def read_episode(
         )
     utterances.sort(key=lambda u: u.stamp_ns)
     return Episode(t0, tracks, utterances, samples, name=paths[0].stem if paths else "recording")
+
+
+def add_samples(episode: Episode, samples: Iterable[Observed]) -> None:
+    """Merge more samples into an episode's recorded order, by stamp (body cues computed
+    from its skeletons, as the gesture service would have published them)."""
+    extra = sorted(samples, key=lambda s: s.stamp_ns)
+    if not extra:
+        return
+    merged: list[Observed] = []
+    i = 0
+    for sample in episode.samples:
+        while i < len(extra) and extra[i].stamp_ns <= sample.stamp_ns:
+            merged.append(extra[i])
+            i += 1
+        merged.append(sample)
+    episode.samples = merged + extra[i:]
 
 
 # -- the pure pipeline -----------------------------------------------------------------------
@@ -285,6 +302,8 @@ def observe(episode: Episode, builder: OnlineRows) -> list[Action]:
         elif isinstance(sample, SpeakerAssociation):
             builder.see_association(sample)
             continue
+        elif isinstance(sample, Gesture):
+            turns = builder.see_gesture(sample)
         else:
             turn = builder.see_utterance(sample)
             turns = [] if turn is None else [turn]

@@ -133,12 +133,21 @@ def formation_terms(row: ActionPair) -> frozenset[str]:
     return frozenset({f"formation={row.formation}", f"formation_target={row.formation_target}"})
 
 
+def gesture_terms(row: ActionPair) -> frozenset[str]:
+    """A head nod or shake, as a term of what the customer said: a shake with no words is
+    a "no" (``<shake>`` beside :data:`SILENT`)."""
+    if row.customer_gesture == NONE:
+        return frozenset()
+    return frozenset({f"<{row.customer_gesture.lower()}>"})
+
+
 def base_features(row: ActionPair) -> Features:
-    """The paper's three groups for one row; depends on that row's input side only."""
+    """The paper's three groups for one row; depends on that row's input side only. Body
+    gestures join the speech group: they are said with the head."""
     return {
         SPATIAL: spatial_terms(row),
         FORMATION: formation_terms(row),
-        SPEECH: speech_terms(row.customer_speech),
+        SPEECH: speech_terms(row.customer_speech) | gesture_terms(row),
     }
 
 
@@ -193,7 +202,7 @@ class TrialHistory:
         """Fold in a finished turn: the customer action and the shopkeeper response to it."""
         customer = row.customer_speech.lower() if row.customer_speech != NONE else ""
         shopkeeper = row.shopkeeper_speech.lower() if row.shopkeeper_speech != NONE else ""
-        if customer and DECLINE.search(customer):
+        if (customer and DECLINE.search(customer)) or row.customer_gesture == "SHAKE":
             self.declined = True
             self.declined_after_offer = self.declined_after_offer or self.offered_help
         if customer and THANKS.search(customer):

@@ -39,7 +39,7 @@ arrays under ``clusterer.*`` and ``predictor.*``; loading reads arrays with
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -524,15 +524,24 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
                 stops: StopLocations | None = None, progress: bool = False,
                 on_damage: FileDamageHandler | None = None,
-                yield_s: float | None = None) -> TrainingData:
+                yield_s: float | None = None,
+                cues: Callable[[list[Path]], Iterable[Any]] | None = None) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
     ids are prefixed ``<n>:`` so that interaction ids of different runs stay apart.
     ``site`` (a site, a shipped site's name or a site file) names the stop locations;
     ``on_damage``: skip damaged chunks of recordings and report them to it (else they
-    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows)."""
-    from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
+    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows).
+    ``cues(files)``: more samples of those recordings (the gestures of their
+    skeletons, as the gesture service publishes them) for the row builder, merged in by
+    stamp."""
+    from netrobot.learning.episodes import (
+        add_samples,
+        read_episode,
+        rows_from_episode,
+        segment_tracks,
+    )
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
 
@@ -547,6 +556,8 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
         for g, (kind, fs) in enumerate(groups):
             if kind == "mcap":
                 episode = read_episode(fs, progress=progress, on_damage=on_damage)
+                if cues is not None:
+                    add_samples(episode, cues([Path(f) for f in fs]))
                 segment_tracks(episode)
                 for role, xy in stop_positions_of(episode).items():
                     positions.setdefault(role, []).append(xy)

@@ -27,11 +27,17 @@ Around it:
   what the formation service publishes and what the rows read.
 * An :class:`Interaction` per customer track, from its first sample until it leaves: the
   trial its rows belong to.
+* **Body cues** (``behaviour/gesture/*``, :meth:`OnlineRows.see_gesture`): a customer's head
+  nod or shake is a customer action of its own (trigger ``gesture``) unless speech of the
+  same customer follows within :data:`GESTURE_MERGE_S`, when it joins that utterance's row
+  (a shake with "no thanks" is one action); a pointed product is the row's
+  ``customer_location`` when the next utterance says "this one" / "that one" / "that".
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, TypeVar
@@ -49,15 +55,21 @@ from netrobot.learning.initiative import YIELD_S, YieldTimer
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import Segmenter
 from netrobot.learning.stops import StopLocations
-from netrobot.messages import AsrUtterance, PersonTrack, SpeakerAssociation
+from netrobot.messages import AsrUtterance, Gesture, PersonTrack, SpeakerAssociation
 
 STALE_S = 0.5
 """A track's last sample is where the person is for this long; after that they are unseen."""
 EXPIRE_S = 3.0
 """A track not heard of for this long (in stamp time) has left the shop."""
 SHOP_SIDE = ("shopkeeper", "robot")
+GESTURE_MERGE_S = 2.5
+"""A head gesture waits this long for speech of the same customer to join, in stamp time."""
+POINTED_S = 6.0
+"""A pointed product is what "that one" means for this long after the pointing."""
+DEICTIC = re.compile(r"\b(this|that|these|those)( one| camera)?\b|\bit\b")
+"""Speech that refers to something shown rather than named."""
 
-Trigger = Literal["motion_start", "speech", "yield"]
+Trigger = Literal["motion_start", "speech", "yield", "gesture"]
 
 
 def _s(ns: int) -> float:
@@ -322,6 +334,9 @@ class OnlineRows:
         self._ends: dict[str, int] = {}
         self.formation_changes: list[tuple[int, Formation]] = []
         """(stamp ns, held formation) at every change, for offline lookups of what followed."""
+        self._pending_gestures: dict[int, Gesture] = {}
+        self._pointed: dict[int, tuple[int, str]] = {}
+        """Per customer track: (stamp ns, product) of their latest pointing at a product."""
 
     def use_stops(self, stops: StopLocations | None) -> None:
         """Name places with another stop model from now on (a swapped-in model's)."""
@@ -337,7 +352,7 @@ class OnlineRows:
         presence = self.presence
         for tid in presence.see(track):
             self._leave(tid, track.stamp_ns)
-        turns: list[CustomerTurn] = []
+        turns: list[CustomerTurn] = self._due_gestures(presence.now_ns)
         if track.state != "lost":
             tid = track.track_id
             if presence.is_customer(tid):
@@ -366,7 +381,46 @@ class OnlineRows:
         self.yields.heard(utt.stamp_ns, speaker=tid)
         if tid is None:
             return None
-        return self._turn(tid, utt.stamp_ns, "speech", text=utt.text.strip() or NONE)
+        gesture = self._pending_gestures.pop(tid, None)
+        text = utt.text.strip() or NONE
+        pointed = self._pointed.get(tid)
+        at = NONE
+        if (pointed is not None and _s(utt.stamp_ns - pointed[0]) <= POINTED_S
+                and DEICTIC.search(text.lower())):
+            at = self._product_label(pointed[1])
+        return self._turn(tid, utt.stamp_ns, "speech", text=text,
+                          gesture=NONE if gesture is None else gesture.gesture.upper(),
+                          pointed=at)
+
+    def see_gesture(self, gesture: Gesture) -> list[CustomerTurn]:
+        """A recognised gesture: a customer's nod or shake waits for speech to join it (see
+        the module docstring); a pointing at a product is remembered. Returns the gesture
+        turns now due."""
+        tid = gesture.track_id
+        if tid in self.interactions and self.presence.is_customer(tid):
+            if gesture.gesture in ("nod", "shake"):
+                self._pending_gestures.setdefault(tid, gesture)
+            elif gesture.gesture == "point" and gesture.target is not None:
+                self._pointed[tid] = (gesture.stamp_ns, gesture.target.name)
+        return self._due_gestures(max(self.presence.now_ns, gesture.stamp_ns))
+
+    def _due_gestures(self, now_ns: int) -> list[CustomerTurn]:
+        due = [g for g in self._pending_gestures.values()
+               if _s(now_ns - g.stamp_ns) >= GESTURE_MERGE_S]
+        turns = []
+        for g in due:
+            del self._pending_gestures[g.track_id]
+            if g.track_id in self.interactions:
+                turns.append(self._turn(g.track_id, now_ns, "gesture",
+                                        gesture=g.gesture.upper()))
+        return turns
+
+    def _product_label(self, product: str) -> str:
+        """The customer stop location a product is seen from (NONE when unknown)."""
+        xy = self.formation.classifier.products.get(product.upper())
+        if xy is None:
+            return NONE
+        return self._label("customer", *xy)
 
     def hear_shop_side(self, stamp_ns: int) -> None:
         """The shop side is speaking (the robot's own speech, which reaches no phone), said
@@ -396,6 +450,8 @@ class OnlineRows:
     def _leave(self, tid: int, stamp_ns: int) -> None:
         self._walkers.pop(tid, None)
         self.yields.forget(tid)
+        self._pending_gestures.pop(tid, None)
+        self._pointed.pop(tid, None)
         self.presence.forget(tid)
         inter = self.interactions.pop(tid, None)
         if inter is not None:
@@ -447,7 +503,8 @@ class OnlineRows:
         return best.track_id if best is not None else next(reversed(self.interactions))
 
     def _turn(self, tid: int, stamp_ns: int, trigger: Trigger, *, from_: str = NONE,
-              to: str = NONE, text: str = NONE) -> CustomerTurn:
+              to: str = NONE, text: str = NONE, gesture: str = NONE,
+              pointed: str = NONE) -> CustomerTurn:
         presence = self.presence
         inter = self._interaction(tid, stamp_ns)
         customer = presence.seen.get(tid)
@@ -465,6 +522,8 @@ class OnlineRows:
         there = presence.fresh(shop)
         customer_location = (from_ if trigger == "motion_start" else
                              NONE if here is None else self._label("customer", here.x, here.y))
+        if pointed != NONE:  # "how much is that one", pointing at it
+            customer_location = pointed
         shop_location = NONE if there is None else self._label("shopkeeper", there.x, there.y)
         row = ActionPair(
             trial=inter.interaction_id.upper(), index=inter.turns,
@@ -472,13 +531,15 @@ class OnlineRows:
             formation=formation.kind, formation_target=formation.target,
             customer_from=from_, customer_to=to, customer_location=customer_location,
             shopkeeper_from=sk_from, shopkeeper_to=sk_to, shopkeeper_location=shop_location,
-            customer_speech=text, customer_yield=trigger == "yield")
+            customer_speech=text, customer_yield=trigger == "yield",
+            customer_gesture=gesture)
         inter.turns += 1
         return CustomerTurn(trigger, stamp_ns, inter, row, customer, shop)
 
 
 __all__ = [
     "EXPIRE_S",
+    "GESTURE_MERGE_S",
     "NO_FORMATION",
     "STALE_S",
     "YIELD_S",

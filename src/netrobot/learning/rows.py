@@ -49,6 +49,8 @@ class ActionPair(msgspec.Struct, frozen=True, kw_only=True):
     customer_yield: bool = False
     """The customer's action is a yield: standing still in silence (no motion, no speech;
     :mod:`netrobot.learning.initiative`)."""
+    customer_gesture: str = NONE
+    """NOD or SHAKE: a head gesture that was the action or came with its speech."""
     # -- output: the shopkeeper's next action --------------------------------------------
     out_formation: str = "WAITING"
     out_formation_target: str = NONE
@@ -77,6 +79,7 @@ _CSV_COLUMNS = {  # ActionPair field -> dataset column
     "shopkeeper_location": "SHOPKEEPER_LOCATION",
     "customer_speech": "CUSTOMER_SPEECH",
     "customer_yield": "CUSTOMER_YIELD",
+    "customer_gesture": "CUSTOMER_GESTURE",
     "out_formation": "OUTPUT_SPATIAL_STATE",
     "out_formation_target": "OUTPUT_STATE_TARGET",
     "out_shopkeeper_location": "OUTPUT_SHOPKEEPER_LOCATION",

@@ -75,6 +75,7 @@ from netrobot.messages import (
     AsrUtterance,
     CustomerAction,
     FormationState,
+    Gesture,
     Location,
     ModelAnnouncement,
     MotionSegment,
@@ -525,6 +526,7 @@ class BehaviourService(ModelService):
         self.follow(keys.kind_expr("speech", "utterance", site=self.site), self._on_utterance)
         self.follow(keys.key("robot", "state", self.robot_id, site=self.site),
                     self._on_robot_state)
+        self.follow(keys.kind_expr("behaviour", "gesture", site=self.site), self._on_gesture)
 
     def on_model(self, model: ShopkeeperModel) -> None:
         self.rows.use_stops(model.stops)
@@ -543,6 +545,13 @@ class BehaviourService(ModelService):
                 self.counters.incr("site_reload_failed")
                 log.warning("%s: site %s not reloaded: %s", self.instance, self.site_source, exc)
         return self._products
+
+    def _on_gesture(self, key: str, gesture: Any) -> None:
+        if not self.expect(gesture, Gesture):
+            return
+        self.counters.incr(f"gestures.{gesture.gesture}")
+        for turn in self.rows.see_gesture(gesture):
+            self._act(turn)
 
     def _on_role(self, key: str, sample: Any) -> None:
         if self.expect(sample, SpeakerAssociation):
@@ -580,7 +589,9 @@ class BehaviourService(ModelService):
             formation=KIND_OF_LABEL.get(row.formation, "waiting"),  # type: ignore[arg-type]
             speech_text=None if row.customer_speech == NONE else row.customer_speech,
             location=_located(turn.customer, row.customer_location),
-            shopkeeper_location=_located(turn.shopkeeper, row.shopkeeper_location)))
+            shopkeeper_location=_located(turn.shopkeeper, row.shopkeeper_location),
+            gesture=(None if row.customer_gesture == NONE  # type: ignore[arg-type]
+                     else row.customer_gesture.lower())))
         self.counters.incr(f"customer_actions.{turn.trigger}")
         if model is None:
             self.counters.incr("no_model")
