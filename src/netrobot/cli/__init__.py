@@ -11,6 +11,7 @@ import click
 from netrobot import __version__
 from netrobot.cli import (
     behaviour,
+    body,
     calibration,
     demo,
     deploy,
@@ -43,8 +44,8 @@ def cli(verbose: int) -> None:
     )
 
 
-for module in (recordings, live, sim, perception, calibration, phones, demo, learning, behaviour,
-               robot, up, deploy, view):
+for module in (recordings, live, sim, perception, calibration, body, phones, demo, learning,
+               behaviour, robot, up, deploy, view):
     for command in module.COMMANDS:
         cli.add_command(command)
 

@@ -44,11 +44,23 @@ def _clean(value: Any) -> Any:
 
 
 def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None,
-          damage: DamageLog | None = None, yield_s: float | None = None):
+          damage: DamageLog | None = None, yield_s: float | None = None,
+          body_model: Path | None = None):
     from netrobot.learning.model import InputError, read_inputs
 
+    cues = None
+    if body_model is not None:  # the recordings' skeletons, as the gesture service sees them
+        from netrobot.cli.body import recording_cues
+        from netrobot.perception.body_model import BodyModel
+        from netrobot.shop.site import load_site
+
+        recognizer = BodyModel.load(body_model).gestures
+        if recognizer is None:
+            raise InputError(f"{body_model}: no gesture model in it")
+        shop = load_site(site)
+        cues = lambda files: recording_cues(files, recognizer, shop)  # noqa: E731
     data = read_inputs(inputs, site, stops=stops, progress=progress,  # InputError: one line
-                       on_damage=damage, yield_s=yield_s)
+                       on_damage=damage, yield_s=yield_s, cues=cues)
     if not data.rows:
         raise InputError(f"no action pairs in {', '.join(inputs)}")
     return data
@@ -158,10 +170,13 @@ _progress = click.option("--progress/--no-progress", default=True, show_default=
               help="Learn the customer's yield: a customer standing still in silence this "
                    "long is a customer action the robot may answer (takes the initiative "
                    "as the recorded shopkeeper did); 1.0 is a good value. Default: no yields.")
+@click.option("--gestures", "body_model", type=click.Path(path_type=Path),
+              help="A body model ('netrobot teach -o DIR'): the recordings' skeletons give "
+                   "the customers' nods, shakes and pointing as features.")
 @_progress
 @skip_damaged_option
 def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, folds: int,
-          name: str | None, yield_s: float | None, progress: bool,
+          name: str | None, yield_s: float | None, body_model: Path | None, progress: bool,
           damage: DamageLog | None) -> None:
     """Train a shopkeeper model from recordings (.mcap, directories) and/or dataset CSVs.
 
@@ -174,7 +189,7 @@ def train(inputs: tuple[str, ...], output: Path, predictor: str, site: str, fold
     if folds < 0 or folds == 1:
         raise click.UsageError("--folds must be 0 (no cross-validation) or at least 2")
     t0 = time.perf_counter()
-    data = _read(inputs, site, progress, damage=damage, yield_s=yield_s)
+    data = _read(inputs, site, progress, damage=damage, yield_s=yield_s, body_model=body_model)
     t_read = time.perf_counter() - t0
     model = ShopkeeperModel(kind=predictor,
                             site=data.site.name if data.site is not None else None,

@@ -20,15 +20,12 @@ Billard's social-cues paper does it (``../shared/reference/social-cues-hmm.txt``
 from __future__ import annotations
 
 import math
-import pickle
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from netrobot.errors import NetrobotError
 from netrobot.perception.body import BodyFrame
 
 GESTURE_KINDS = ("nod", "shake", "point")
@@ -201,24 +198,6 @@ class GestureRecognizer:
 
     def predict(self, windows: Sequence[np.ndarray]) -> list[str]:
         return [self.decide(w).label for w in windows]
-
-    # -- persistence -----------------------------------------------------------------------
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.write_bytes(pickle.dumps(self))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> GestureRecognizer:
-        """A recogniser ``save`` wrote; :class:`NetrobotError` naming the file otherwise."""
-        path = Path(path)
-        try:
-            model = pickle.loads(path.read_bytes())
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as exc:
-            raise NetrobotError(f"{path}: not a gesture model ({exc})") from exc
-        if not isinstance(model, cls):
-            raise NetrobotError(f"{path}: not a gesture model")
-        return model
 
 
 @dataclass(frozen=True)

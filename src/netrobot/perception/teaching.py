@@ -29,7 +29,8 @@ from typing import Literal
 
 import numpy as np
 
-from netrobot.perception.body import BodyFrame
+from netrobot.messages import AsrUtterance, Skeleton, SpeakerAssociation
+from netrobot.perception.body import BodyFrame, SkeletonError, skeleton_frame
 
 CommandKind = Literal["label", "next", "stop"]
 
@@ -114,6 +115,59 @@ def label_frames(frames: Sequence[BodyFrame], commands: Sequence[tuple[int, str]
         labelled = labeller.update(frame)
         if labelled is not None:
             out.append(labelled)
+    return out
+
+
+GESTURE_NAMES = {"nod": "nod", "head nod": "nod", "nodding": "nod", "yes": "nod",
+                 "shake": "shake", "head shake": "shake", "shaking my head": "shake",
+                 "no": "shake", "point": "point", "pointing": "point"}
+"""Taught labels that name a gesture (they train the gesture models, not the poses)."""
+NOTHING_NAMES = frozenset({"nothing", "no gesture", "just standing", "standing", "rest"})
+"""Taught labels of motion that is no gesture (the gesture models' negatives)."""
+
+
+def lesson(skeletons: Sequence[Skeleton], utterances: Sequence[AsrUtterance],
+           associations: Sequence[SpeakerAssociation] = (), *,
+           hold_s: float = 6.0) -> list[Labelled]:
+    """Labelled frames of a recorded lesson: each utterance's speaker (its track, else the
+    track its phone was last associated with) is a teacher; their commands label their own
+    skeleton frames. The user of a frame is the phone's device id (one teacher a phone)."""
+    by_device: dict[str, int] = {}
+    commands: dict[int, list[tuple[int, str]]] = {}
+    users: dict[int, str] = {}
+    events = sorted([*utterances, *associations], key=lambda s: s.stamp_ns)
+    for event in events:
+        if isinstance(event, SpeakerAssociation):
+            if event.track_id is not None:
+                by_device[event.device_id] = event.track_id
+            continue
+        tid = event.track_id if event.track_id is not None else by_device.get(event.device_id)
+        if tid is None:
+            continue
+        commands.setdefault(tid, []).append((event.tap_start_ns, event.text))
+        users.setdefault(tid, event.device_id)
+    frames: dict[int, list[BodyFrame]] = {}
+    for skeleton in skeletons:
+        if skeleton.track_id in commands:
+            try:
+                frames.setdefault(skeleton.track_id, []).append(skeleton_frame(skeleton))
+            except SkeletonError:
+                continue
+    out: list[Labelled] = []
+    for tid, said in commands.items():
+        out += label_frames(frames.get(tid, []), said, user=users[tid], hold_s=hold_s)
+    return out
+
+
+def spans(data: Sequence[Labelled]) -> list[tuple[str, str, list[BodyFrame]]]:
+    """Runs of consecutive frames of one user with one label: ``(user, label, frames)``."""
+    out: list[tuple[str, str, list[BodyFrame]]] = []
+    for d in data:
+        if out and out[-1][0] == d.user and out[-1][1] == d.label and (
+                d.frame.stamp_ns - out[-1][2][-1].stamp_ns < 0.5e9):
+            out[-1][2].append(d.frame)
+        else:
+            out.append((d.user, d.label, [d.frame]))
     return out
 
 
