@@ -11,11 +11,12 @@ from helpers import wait_until
 from netrobot import keys
 from netrobot.bus.pubsub import SamplePublisher, subscribe_samples
 from netrobot.clock import ServiceClock
+from netrobot.demo.body import NOT_GESTURES, simulated_recognizer
 from netrobot.messages import Attention, Gesture, Joint, PersonTrack, Skeleton
 from netrobot.perception.attention import AttentionTracker, Candidate
 from netrobot.perception.body import SkeletonError, body_frame, skeleton_frame
 from netrobot.perception.cue_service import BodyCueService
-from netrobot.perception.gestures import GestureRecognizer, GestureTracker, labelled_windows
+from netrobot.perception.gestures import GestureTracker
 from netrobot.perception.pointing import Ray, Target, display_targets, in_cone, pointed_target
 from netrobot.perception.teaching import (
     Command,
@@ -30,33 +31,15 @@ from netrobot.sim.body import POSE_NAMES, Body, BodyPose, BodyStyle, joints
 from netrobot.sim.body_clips import clip, users
 
 SITE = load_site("camera-shop")
-GESTURES = ("nod", "shake", "point")
-NOT_GESTURES = ("glance", "look_down", "touch_face", None)
 
 
 def _frames(c):
     return [skeleton_frame(s) for s in c.skeletons]
 
 
-def _train(styles, rng, per=3):
-    windows, labels, negatives = [], [], []
-    for u, style in enumerate(styles):
-        for kind in GESTURES + NOT_GESTURES:
-            for _ in range(per):
-                c = clip(SITE, style, kind, rng, user=u)
-                fr = _frames(c)
-                if kind in GESTURES:
-                    got = labelled_windows(fr, c.start_ns, c.end_ns)
-                    windows += got
-                    labels += [kind] * len(got)
-                else:
-                    negatives += labelled_windows(fr, fr[0].stamp_ns, fr[-1].stamp_ns, hop_s=0.4)
-    return GestureRecognizer(n_iter=10).fit(windows, labels, negatives)
-
-
 @pytest.fixture(scope="module")
 def recognizer():
-    return _train(users(4, np.random.default_rng(1)), np.random.default_rng(2))
+    return simulated_recognizer(SITE, n_users=4, seed=1, n_iter=10)
 
 
 def _recognised(recognizer, c):
@@ -67,7 +50,8 @@ def _recognised(recognizer, c):
 
 def test_hmms_tell_nods_from_shakes_of_users_never_seen(recognizer):
     rng = np.random.default_rng(7)
-    assert set(recognizer.states_) == {"nod", "shake", "point", "none"}
+    fillers = {f"none:{kind or 'still'}" for kind in NOT_GESTURES}
+    assert set(recognizer.states_) == {"nod", "shake", "point", *fillers}
     assert all(1 <= k <= recognizer.max_states for k in recognizer.states_.values())
     right = total = 0
     for style in users(3, rng):

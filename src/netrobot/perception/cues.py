@@ -21,6 +21,8 @@ from netrobot.perception.gestures import GestureEvent, GestureRecognizer, Gestur
 from netrobot.perception.pointing import Target, pointed_target
 
 FORGET_S = 3.0
+WALKING_M_S = 0.3
+"""Nobody nods or points in passing here: gestures are recognised of people standing."""
 FACE_HEIGHT_M = {"robot": 1.1, "shopkeeper": 1.55}
 """Where to look for a face when there is no skeleton's head (the robot has none)."""
 
@@ -47,13 +49,20 @@ class BodyCues:
         self._people: dict[int, _Person] = {}
         self._agents: dict[int, tuple[str, PersonTrack]] = {}
         self._heads: dict[int, tuple[float, float, float]] = {}
+        self._walking: set[int] = set()
 
     def see_track(self, track: PersonTrack) -> None:
         """Who the robot and the shopkeeper are, and where."""
         if track.state == "lost":
             self._agents.pop(track.track_id, None)
-        elif track.role in FACE_HEIGHT_M:
+            self._walking.discard(track.track_id)
+            return
+        if track.role in FACE_HEIGHT_M:
             self._agents[track.track_id] = (track.role, track)
+        if track.speed > WALKING_M_S:
+            self._walking.add(track.track_id)
+        else:
+            self._walking.discard(track.track_id)
 
     def _candidates(self, me: int) -> list[Candidate]:
         out = []
@@ -74,8 +83,9 @@ class BodyCues:
         tid = skeleton.track_id
         person = self._people.get(tid)
         if person is None:
-            tracker = (GestureTracker(self.recognizer, tid) if self.recognizer is not None
-                       else None)
+            shop_side = tid in self._agents  # the shopkeeper's cues are not the customer's
+            tracker = (GestureTracker(self.recognizer, tid)
+                       if self.recognizer is not None and not shop_side else None)
             person = self._people[tid] = _Person(tracker, AttentionTracker())
         if frame.stamp_ns <= person.last_ns:
             raise OutOfOrder(f"skeleton of track {tid} at {frame.stamp_ns} is not newer")
@@ -86,7 +96,13 @@ class BodyCues:
         if moved is not None:
             out.append(self._attention(tid, moved, frame.stamp_ns))
         if person.gestures is not None:
-            out += [self._gesture(e, frame.stamp_ns) for e in person.gestures.update(frame)]
+            if tid in self._walking:
+                if person.gestures.current_ != "none":
+                    out.append(self._gesture(person.gestures.interrupt(frame.stamp_ns),
+                                             frame.stamp_ns))
+                person.gestures.reset()
+            else:
+                out += [self._gesture(e, frame.stamp_ns) for e in person.gestures.update(frame)]
         for gone in [t for t, p in self._people.items()
                      if frame.stamp_ns - p.last_ns > FORGET_S * 1e9]:
             del self._people[gone]

@@ -19,9 +19,10 @@ Billard's social-cues paper does it (``../shared/reference/social-cues-hmm.txt``
 
 from __future__ import annotations
 
+import logging
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,6 +77,46 @@ def labelled_windows(frames: Sequence[BodyFrame], start_ns: int, end_ns: int, *,
 
 
 @dataclass(frozen=True)
+class ForwardScorer:
+    """The log-likelihood of a fitted ``GaussianHMM`` (full covariances) by the forward
+    algorithm on precomputed Cholesky factors: what ``hmmlearn``'s ``score`` returns, in a
+    tenth of the time (its per-call checks and factorisations dominate on 18-frame windows,
+    and a shop has every customer's window five times a second)."""
+
+    log_start: np.ndarray
+    trans: np.ndarray
+    means: np.ndarray
+    inv_chol: np.ndarray
+    """Per state, the inverse of the covariance's lower Cholesky factor."""
+    log_norm: np.ndarray
+    """Per state, -(d log 2 pi + log det covariance) / 2."""
+
+    @classmethod
+    def of(cls, hmm: object) -> ForwardScorer:
+        covars = np.asarray(hmm.covars_)  # type: ignore[attr-defined]
+        chol = np.linalg.cholesky(covars)
+        inv = np.linalg.inv(chol)
+        d = covars.shape[-1]
+        logdet = 2 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+        with np.errstate(divide="ignore"):
+            return cls(np.log(hmm.startprob_), np.asarray(hmm.transmat_),  # type: ignore[attr-defined]
+                       np.asarray(hmm.means_), inv,  # type: ignore[attr-defined]
+                       -0.5 * (d * math.log(2 * math.pi) + logdet))
+
+    def score(self, x: np.ndarray) -> float:
+        """log p(x) of a sequence ``x`` (frames x features)."""
+        diff = x[None, :, :] - self.means[:, None, :]          # (K, T, d)
+        z = np.einsum("kij,ktj->kti", self.inv_chol, diff)    # (K, T, d)
+        frame = (self.log_norm[:, None] - 0.5 * (z * z).sum(axis=2)).T  # (T, K)
+        alpha = self.log_start + frame[0]
+        for t in range(1, len(frame)):
+            m = alpha.max()
+            alpha = m + np.log(np.exp(alpha - m) @ self.trans + 1e-300) + frame[t]
+        m = alpha.max()
+        return float(m + math.log(np.exp(alpha - m).sum()))
+
+
+@dataclass(frozen=True)
 class Decision:
     """What one window was: a gesture or ``none``, with its evidence."""
 
@@ -108,14 +149,17 @@ class GestureRecognizer:
         return round(self.window_s * self.rate_hz) + 1
 
     def fit(self, windows: Sequence[np.ndarray], labels: Sequence[str],
-            negatives: Sequence[np.ndarray] = ()) -> GestureRecognizer:
+            negatives: Sequence[np.ndarray] | Mapping[str, Sequence[np.ndarray]] = ()
+            ) -> GestureRecognizer:
         """Train on observation sequences (``window_features`` of labelled spans or
-        windows) labelled with a gesture, and ``negatives``: motion that is no gesture.
+        windows) labelled with a gesture, and ``negatives``: motion that is no gesture,
+        unnamed or by kind (``{"glance": [...], ...}``).
 
-        The negatives train one more model, the non-gesture (filler) model of HMM gesture
-        spotting: the relative threshold is then the margin over the runner-up, the filler
-        included. The absolute threshold of each gesture is a low quantile of its own
-        training windows' per-frame log-likelihood, less ``absolute_margin``.
+        The negatives train the non-gesture (filler) models of HMM gesture spotting, one per
+        kind: a window a filler explains best is ``none``, and the relative threshold is the
+        margin over the runner-up, fillers included. The absolute threshold of each gesture
+        is a low quantile of its own training windows' per-frame log-likelihood, less
+        ``absolute_margin``.
         """
         import hmmlearn.hmm  # noqa: F401 - loaded before the limit, so that it applies
         import sklearn.mixture  # noqa: F401
@@ -131,9 +175,11 @@ class GestureRecognizer:
         self.states_: dict[str, int] = {}
         groups = {k: [w for w, lab in zip(windows, labels, strict=True) if lab == k and len(w) > 1]
                   for k in kinds}
-        negatives = [w for w in negatives if len(w) > 1]
-        if negatives:
-            groups[NONE] = negatives
+        named = negatives if isinstance(negatives, Mapping) else {"": negatives}
+        for name, seqs in named.items():
+            seqs = [w for w in seqs if len(w) > 1]
+            if seqs:
+                groups[f"{NONE}:{name}" if name else NONE] = seqs
         with threadpool_limits(1):  # small matrices: threads only contend
             for kind, seqs in groups.items():
                 self.models_[kind], self.states_[kind] = self._fit_one(seqs)
@@ -168,25 +214,35 @@ class GestureRecognizer:
                           random_state=self.random_state)
         hmm.means_ = gmm.means_
         hmm.covars_ = gmm.covariances_ + 1e-4 * np.eye(data.shape[1])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # hmmlearn's convergence chatter
-            hmm.fit(data, lengths=[len(s) for s in seqs])
+        chatter = logging.getLogger("hmmlearn.base")
+        level = chatter.level
+        chatter.setLevel(logging.ERROR)  # "not converging" on the last digits of EM
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                hmm.fit(data, lengths=[len(s) for s in seqs])
+        finally:
+            chatter.setLevel(level)
         return hmm, k
 
     def _scores(self, windows: Sequence[np.ndarray], kind: str) -> np.ndarray:
-        model = self.models_[kind]
-        return (np.array([model.score(w) / len(w) for w in windows])  # type: ignore[attr-defined]
-                if windows else np.zeros(0))
+        scorer = self._scorer(kind)
+        return np.array([scorer.score(w) / len(w) for w in windows]) if windows else np.zeros(0)
+
+    def _scorer(self, kind: str) -> ForwardScorer:
+        scorers = self.__dict__.setdefault("scorers_", {})
+        if kind not in scorers:
+            scorers[kind] = ForwardScorer.of(self.models_[kind])
+        return scorers[kind]
 
     def decide(self, window: np.ndarray) -> Decision:
         """The gesture one observation window is, or ``none`` (rejected)."""
         if len(window) == 0:
             return Decision(NONE, 0.0, -math.inf, 0.0)
-        scores = {k: float(m.score(window)) / len(window)  # type: ignore[attr-defined]
-                  for k, m in self.models_.items()}
+        scores = {k: self._scorer(k).score(window) / len(window) for k in self.models_}
         ranked = sorted(scores.items(), key=lambda kv: -kv[1])
         best, ll = ranked[0]
-        if best == NONE:
+        if best.startswith(NONE):
             return Decision(NONE, 1.0 - math.exp(-(ll - ranked[1][1])), ll, ll - ranked[1][1])
         second = ranked[1][1] if len(ranked) > 1 else -math.inf
         margin = ll - second
@@ -249,6 +305,10 @@ class GestureTracker:
         self.streak_.clear()
         self.gesture_frames_.clear()
         self.current_, self.since_ns_, self.last_window_ns_ = NONE, 0, 0
+
+    def interrupt(self, stamp_ns: int) -> GestureEvent:
+        """The end of the current gesture now (the person walked off, was lost)."""
+        return GestureEvent(self.track_id, NONE, self.since_ns_, stamp_ns, 1.0, -math.inf)
 
     def update(self, frame: BodyFrame) -> list[GestureEvent]:
         """Take one body frame (stamps increasing); returns gestures that started or ended."""

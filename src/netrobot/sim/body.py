@@ -181,8 +181,10 @@ class Body:
                 pitch -= math.radians(16) * amp * env * (1 - math.cos(2 * math.pi * phase)) / 2
             elif cue.kind == "shake":
                 yaw += math.radians(24) * amp * env * math.sin(2 * math.pi * phase)
-            elif cue.kind == "glance":  # one slow look aside and back: no gesture
-                yaw += cue.side * math.radians(50) * amp * math.sin(math.pi * tau / cue.duration_s)
+            elif cue.kind == "glance":  # a look aside, held, and back: no gesture
+                turn = 0.35 / self.style.tempo
+                yaw += cue.side * math.radians(50) * amp * _smooth(
+                    _window(tau, cue.duration_s, turn))
             elif cue.kind == "look_down":
                 pitch -= math.radians(30) * _smooth(_window(tau, cue.duration_s, 0.5))
             elif cue.kind in ("point", "touch_face", "pose"):

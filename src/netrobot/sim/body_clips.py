@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -27,8 +28,8 @@ class Clip:
     """Skeleton samples of one cue, with what it was."""
 
     user: int
-    kind: CueKind | None
-    """None: standing still."""
+    kind: CueKind | Literal["look_shift"] | None
+    """None: standing still; ``look_shift``: the head turns once to look elsewhere."""
     skeletons: list[Skeleton]
     start_ns: int
     end_ns: int
@@ -39,12 +40,14 @@ class Clip:
     """Movements made: nod or shake cycles, or cues of another kind."""
 
 
-def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Generator, *,
+def clip(site: Site, style: BodyStyle, kind: CueKind | Literal["look_shift"] | None,
+         rng: np.random.Generator, *,
          user: int = 0, rate_hz: float = 15.0, quiet_s: tuple[float, float] = (0.8, 1.5),
          track_id: int = 1, product: str | None = None, pose: int = 0,
-         repeat: int = 1) -> Clip:
+         repeat: int = 1, turning: bool = False) -> Clip:
     """One clip (module docstring); ``kind=None``: standing still. ``repeat`` cues of the
-    same kind back to back (repetition counting)."""
+    same kind back to back (repetition counting). ``turning``: the body also turns and the
+    head looks elsewhere as the cue starts (as someone arriving at a display does)."""
     display = site.displays[int(rng.integers(len(site.displays)))]
     view = display.viewpoint
     x, y = view.x + float(rng.normal(0, 0.2)), view.y + float(rng.normal(0, 0.2))
@@ -69,8 +72,20 @@ def clip(site: Site, style: BodyStyle, kind: CueKind | None, rng: np.random.Gene
     start_s = end_s = lead
     started = cycles = 0
     noise = np.random.default_rng(int(rng.integers(2**31)))
+    away = heading + float(rng.choice([-1.0, 1.0])) * float(rng.uniform(0.6, 1.3))
+    shift = (x + 1.2 * math.cos(away), y + 1.2 * math.sin(away), float(rng.uniform(0.8, 1.7)))
+    turn_to = heading + float(rng.normal(0, 0.8)) if turning else heading
+    if kind == "look_shift":  # one head turn to something else: no gesture either
+        end_s = lead + 0.8
     while True:
-        if kind is not None and started < repeat and t >= end_s:
+        if (turning or kind == "look_shift") and t >= lead:
+            body.look_at(shift)
+            step = 3.0 / rate_hz  # the body turns as the simulated people do (3 rad/s)
+            heading += max(-step, min(step, turn_to - heading))
+        if kind == "look_shift":
+            if t >= lead:
+                started = cycles = 1
+        elif kind is not None and started < repeat and t >= end_s:
             cue = body.start(kind, t, target=target, rng=rng, side=float(pose))
             if started == 0:
                 start_s = t
