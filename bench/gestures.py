@@ -42,22 +42,22 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # 6 x 6 matrices: BLAS threads only contend
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from netrobot.demo.body import GESTURES, NOT_GESTURES, clips_of, training_set  # noqa: E402
-from netrobot.perception.body import skeleton_frame  # noqa: E402
-from netrobot.perception.gestures import GestureRecognizer, GestureTracker  # noqa: E402
-from netrobot.perception.pointing import display_targets, pointed_target  # noqa: E402
-from netrobot.perception.teaching import (  # noqa: E402
+from netrobot.demo.body import GESTURES, clips_of, training_set
+from netrobot.perception.body import skeleton_frame
+from netrobot.perception.gestures import GestureRecognizer, GestureTracker
+from netrobot.perception.pointing import display_targets, pointed_target
+from netrobot.perception.teaching import (
     count_repetitions,
     label_frames,
     leave_users_out,
     periodic_signal,
     within_users,
 )
-from netrobot.sim.body import POSE_NAMES  # noqa: E402
-from netrobot.sim.body_clips import clip, users  # noqa: E402
-from netrobot.sim.scenario import load_scenario  # noqa: E402
+from netrobot.sim.body import POSE_NAMES
+from netrobot.sim.body_clips import clip, users
+from netrobot.sim.scenario import load_scenario
 
 
 def log(*args: object) -> None:

@@ -39,7 +39,7 @@ def _frames(c):
 
 @pytest.fixture(scope="module")
 def recognizer():
-    return simulated_recognizer(SITE, n_users=4, seed=1, n_iter=10)
+    return simulated_recognizer(SITE, n_users=5, seed=1, rates_hz=(15.0,), n_iter=10)
 
 
 def _recognised(recognizer, c):
@@ -164,7 +164,7 @@ def test_the_repetition_counter_counts_a_noisy_sine():
 def test_nods_are_counted_on_head_pitch():
     rng = np.random.default_rng(6)
     errors = []
-    for style in users(4, rng):
+    for style in users(8, rng):
         c = clip(SITE, style, "nod", rng, repeat=2, rate_hz=30.0)
         errors.append(abs(count_repetitions(periodic_signal(_frames(c), "nod"), 30.0)
                           - c.repetitions))

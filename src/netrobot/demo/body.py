@@ -49,8 +49,10 @@ def training_set(clips: Sequence[Clip]
 
 
 def simulated_recognizer(site: Site, *, n_users: int = 6, per: int = 3, seed: int = 0,
+                         rates_hz: Sequence[float] = (10.0, 15.0, 30.0),
                          **params: float) -> GestureRecognizer:
     """A recogniser trained on ``n_users`` simulated users' clips."""
     rng = np.random.default_rng(seed)
-    windows, labels, negatives = training_set(clips_of(site, users(n_users, rng), rng, per=per))
+    windows, labels, negatives = training_set(clips_of(site, users(n_users, rng), rng, per=per,
+                                                       rates_hz=rates_hz))
     return GestureRecognizer(**params).fit(windows, labels, negatives)  # type: ignore[arg-type]

@@ -76,6 +76,14 @@ def labelled_windows(frames: Sequence[BodyFrame], start_ns: int, end_ns: int, *,
     return [window_features(raw[i:i + n], rate_hz) for i in range(0, len(raw) - n + 1, step)]
 
 
+def _energy(window: np.ndarray) -> np.ndarray:
+    """How much a window moves: head speed (RMS rad/s) and the arm's highest reach + lift.
+    Windows below the gate (half the 2 % quantile of the gestures') are ``none`` at once:
+    most of a shop's windows are people standing still, and scoring them is the cost."""
+    return np.array([float(np.sqrt(np.mean(window[:, 0] ** 2 + window[:, 1] ** 2))),
+                     float(np.max(window[:, 4] + window[:, 5])) + 1.0])
+
+
 @dataclass(frozen=True)
 class ForwardScorer:
     """The log-likelihood of a fitted ``GaussianHMM`` (full covariances) by the forward
@@ -180,6 +188,8 @@ class GestureRecognizer:
             seqs = [w for w in seqs if len(w) > 1]
             if seqs:
                 groups[f"{NONE}:{name}" if name else NONE] = seqs
+        gesture_windows = [w for k in kinds for w in groups[k]]
+        self.gate_ = 0.5 * np.quantile([_energy(w) for w in gesture_windows], 0.02, axis=0)
         with threadpool_limits(1):  # small matrices: threads only contend
             for kind, seqs in groups.items():
                 self.models_[kind], self.states_[kind] = self._fit_one(seqs)
@@ -239,6 +249,8 @@ class GestureRecognizer:
         """The gesture one observation window is, or ``none`` (rejected)."""
         if len(window) == 0:
             return Decision(NONE, 0.0, -math.inf, 0.0)
+        if not (_energy(window) >= self.gate_).any():  # still head, hanging arms
+            return Decision(NONE, 1.0, -math.inf, math.inf)
         scores = {k: self._scorer(k).score(window) / len(window) for k in self.models_}
         ranked = sorted(scores.items(), key=lambda kv: -kv[1])
         best, ll = ranked[0]
