@@ -172,6 +172,8 @@ def silent_declines(recognizer: GestureRecognizer, customers: int, train_interac
             end = declines[-1].t_s + 12.0
             repeated += any(first < t <= end and any(o in text.lower() for o in offers)
                             for t, _, text in said)
+            log(f"  {name} customer {number}: declined at {first:.1f} s; robot said "
+                f"{[(round(t, 1), text) for t, _, text in said if t > first - 8 and t <= end]}")
         out[name] = round(repeated / max(declined, 1), 4)
         out[f"{name}_declined"] = declined
         log(f"{name}: {repeated}/{declined} offered help again "
@@ -204,9 +206,10 @@ def main() -> None:
     parser.add_argument("--test-users", type=int, default=8)
     parser.add_argument("--per", type=int, default=6, help="Clips per kind and user.")
     parser.add_argument("--customers", type=int, default=6)
-    parser.add_argument("--train-interactions", type=int, default=40)
+    parser.add_argument("--train-interactions", type=int, default=60)
     parser.add_argument("--speed", type=float, default=8.0)
     parser.add_argument("--no-loop", action="store_true", help="Skip the closed loop.")
+    parser.add_argument("--only-loop", action="store_true", help="Only the closed loop.")
     args = parser.parse_args()
     if args.quick:
         args.train_users, args.test_users, args.per = 5, 3, 3
@@ -226,15 +229,19 @@ def main() -> None:
     log(f"fitted in {fit_s:.0f} s: states {recognizer.states_}")
     result: dict = {"train_users": args.train_users, "test_users": args.test_users,
                     "hmm_states": recognizer.states_, "fit_s": round(fit_s, 1)}
-    result |= gesture_figures(recognizer, test, site)
-    baseline = GestureRecognizer().fit(windows, labels)  # the paper's: thresholds only
-    result["baseline_thresholds_only"] = gesture_figures(baseline, test, site)
-    result |= pose_figures(site, args.train_users, np.random.default_rng(1))
-    result |= repetition_figures(site, args.test_users, np.random.default_rng(2))
-    log({k: v for k, v in result.items() if k != "baseline_thresholds_only"})
+    if not args.only_loop:
+        result |= gesture_figures(recognizer, test, site)
+        baseline = GestureRecognizer().fit(windows, labels)  # the paper's: thresholds only
+        result["baseline_thresholds_only"] = gesture_figures(baseline, test, site)
+        result |= pose_figures(site, args.train_users, np.random.default_rng(1))
+        result |= repetition_figures(site, args.test_users, np.random.default_rng(2))
+        log({k: v for k, v in result.items() if k != "baseline_thresholds_only"})
     if not args.no_loop:
         result["silent_decline_repeat_rate"] = silent_declines(
             recognizer, args.customers, args.train_interactions, args.speed)
+    if args.only_loop:
+        print(json.dumps(result))
+        return
     result["bar_met"] = {
         "nod_shake_0.95": min(result["gesture_accuracy"]["nod"],
                               result["gesture_accuracy"]["shake"]) >= 0.95,

@@ -163,6 +163,11 @@ def interaction(sim: Simulation, shopkeeper: Person, style: Style, number: int) 
                     offer = f"{_pick(rng, dialogue.greetings)} {offer}"
                     greeted = True
                 yield from _turn(sim, shopkeeper, offer, "offer_help", product)
+                if sim.body_rng.random() < b.p_ignore_offer:  # no answer: offered again later
+                    yield 2.0
+                    yield from _go_home(sim, shopkeeper, customer)
+                    yield browse
+                    continue
                 if rng.random() < b.p_decline_help:
                     declined = True
                     words, shaking = decline(sim, customer)

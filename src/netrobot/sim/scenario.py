@@ -56,6 +56,9 @@ class Behaviour(_Spec, kw_only=True):
     p_nod_accept: float = 0.5
     p_point_question: float = 0.3
     """A question comes with pointing at the product asked about."""
+    p_ignore_offer: float = 0.2
+    """A customer does not respond to an offer of help at all (busy looking): the shopkeeper
+    goes back and offers again at the next product, as people do."""
     p_idle_motion: float = 0.6
     """While browsing, someone glances aside, looks down or raises a hand: no gesture."""
 
@@ -166,7 +169,7 @@ def check(scenario: Scenario, origin: str = "scenario") -> Scenario:
     b = scenario.behaviour
     for name in ("proactive_share", "p_decline_help", "p_wander", "p_customer_farewell",
                  "p_shake_decline", "p_silent_decline", "p_nod_accept", "p_point_question",
-                 "p_idle_motion"):
+                 "p_idle_motion", "p_ignore_offer"):
         if not 0 <= getattr(b, name) <= 1:
             fail(f"behaviour.{name}", "must be a probability in [0, 1]")
     for name in b.__struct_fields__:
