@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from netrobot.sim.scenario import Scenario
 
 ROBOT_ID = "robot-1"
-SERVICES = ("recorder", "segmentation", "formation", "behaviour", "robot")
+SERVICES = ("recorder", "segmentation", "formation", "behaviour", "gestures", "robot")
 
 
 def cache_dir() -> Path:
@@ -78,7 +78,7 @@ def training_set(shop: Scenario, interactions: int, seed: int, echo) -> Path:
     from netrobot.sim.batch import simulate_to_mcap
 
     h = hashlib.sha256(msgspec.json.encode(shop))
-    h.update(f"{interactions}/{seed}/{_digest(*_sources(netrobot.sim))}".encode())
+    h.update(f"{interactions}/{seed}/skeletons/{_digest(*_sources(netrobot.sim))}".encode())
     name = f"train-{shop.name}-{interactions}-{seed}-{h.hexdigest()[:8]}.mcap"
     path = cache_dir() / "demo" / name
     if path.is_file():
@@ -88,24 +88,62 @@ def training_set(shop: Scenario, interactions: int, seed: int, echo) -> Path:
     echo(f"simulating {interactions} human-human interactions -> {path}")
     partial = path.with_suffix(".partial.mcap")
     result = simulate_to_mcap(shop, partial, interactions=interactions, seed=seed,
-                              progress=False)
+                              progress=False, skeletons=True)
     [written] = result.paths
     written.rename(path)
     return path
 
 
-def trained_model(recording: Path, site: Site, echo) -> Path:
-    """The model trained on ``recording``, cached by the recording's and the trainer's
-    content."""
+def body_model(site: Site, echo) -> Path:
+    """The gesture models of simulated users (as a site's lessons would train them), cached
+    by the site and the perception and simulator code."""
+    import msgspec
+
+    import netrobot.perception
+    import netrobot.sim
+
+    h = hashlib.sha256(msgspec.json.encode(site))
+    h.update(_digest(*_sources(netrobot.perception), *_sources(netrobot.sim)).encode())
+    directory = cache_dir() / "demo" / f"body-{h.hexdigest()[:12]}"
+    if (directory / "gestures.pkl").is_file():
+        echo(f"gesture model: cached {directory}")
+        return directory
+    from netrobot.demo.body import simulated_recognizer
+    from netrobot.perception.body_model import BodyModel
+
+    echo("training the gesture models on simulated users")
+    t0 = time.perf_counter()
+    recognizer = simulated_recognizer(site, n_users=6, per=3, n_iter=15)
+    tmp = directory.with_name(directory.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    BodyModel(recognizer, manifest={"trained_on": "simulated users", "users": 6}).save(tmp)
+    shutil.rmtree(directory, ignore_errors=True)
+    tmp.rename(directory)
+    echo(f"gesture models trained in {time.perf_counter() - t0:.1f} s")
+    return directory
+
+
+def trained_model(recording: Path, site: Site, echo, body: Path | None = None) -> Path:
+    """The model trained on ``recording`` (with ``body``: its skeletons' gestures too),
+    cached by the recording's and the trainer's content."""
     from netrobot.learning.model import ShopkeeperModel, read_inputs
 
-    directory = cache_dir() / "demo" / f"model-{_digest(recording, *_training_code())}"
+    key = [recording, *_training_code()] + ([body / "gestures.pkl"] if body else [])
+    directory = cache_dir() / "demo" / f"model-{_digest(*key)}"
     if (directory / "manifest.json").is_file() or any(directory.glob("*.json")):
         echo(f"model: cached {directory}")
         return directory
     echo(f"training the shopkeeper model on {recording.name}")
     t0 = time.perf_counter()
-    data = read_inputs([str(recording)], site, progress=False)
+    cues = None
+    if body is not None:
+        from netrobot.cli.body import recording_cues
+        from netrobot.perception.body_model import BodyModel
+
+        recognizer = BodyModel.load(body).gestures
+        cues = lambda files: recording_cues(files, recognizer, site,  # noqa: E731
+                                            track_kind="truth")
+    data = read_inputs([str(recording)], site, progress=False, cues=cues)
     model = ShopkeeperModel(kind="improved", site=site.name, stops=data.stops,
                             products=site.products).fit(data.rows)
     tmp = directory.with_name(directory.name + ".tmp")
@@ -195,8 +233,9 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
     shop = load_scenario(scenario)
     site = shop.site.name
     started = time.monotonic()
+    body_dir = body_model(shop.site, echo)
     model_dir = trained_model(training_set(shop, interactions, seed + 1000, echo),
-                              shop.site, echo)
+                              shop.site, echo, body_dir)
     output.mkdir(parents=True, exist_ok=True)
     run_dir = output / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -220,6 +259,8 @@ def run_demo(output: Path, *, customers: int, interactions: int, speed: float, s
             procs.start(name, ["-m", "netrobot", command, "--model", str(model_dir),
                                "--tracks", "truth", "--speed", str(speed), *extra,
                                *endpoints()])
+        procs.start("gestures", ["-m", "netrobot", "gestures", "--model", str(body_dir),
+                                 "--tracks", "truth", "--speed", str(speed), *endpoints()])
         procs.start("robot", ["-m", "netrobot", "robot", "--model", str(model_dir),
                               "--speed", str(speed), "--id", ROBOT_ID, "--no-espeak",
                               *endpoints()])

@@ -130,11 +130,17 @@ def random_plan(scenario: Scenario, rng: np.random.Generator) -> CustomerPlan:
     visits = []
     for n, product in enumerate(order):
         if n == 0 and len(order) > 1 and rng.random() < b.p_decline_help:
-            visits.append(Visit(product, decline=True, browse_s=float(draw(b.browse_s, rng)) / 3))
+            by = ("words", "shake", "silent_shake")[int(rng.integers(3))]
+            visits.append(Visit(product, decline=True, browse_s=float(draw(b.browse_s, rng)) / 3,
+                                decline_by=by))  # type: ignore[arg-type]
             continue
         count = max(1, round(draw(b.questions_per_product, rng)))
         questions = tuple(intents[int(rng.integers(len(intents)))] for _ in range(count))
-        visits.append(Visit(product, questions, browse_s=float(rng.uniform(1.0, 3.0))))
+        others = [p for p in displays if p != product]
+        point_at = (others[int(rng.integers(len(others)))]
+                    if others and rng.random() < b.p_point_question else None)
+        visits.append(Visit(product, questions, browse_s=float(rng.uniform(1.0, 3.0)),
+                            point_at=point_at))
     return CustomerPlan(tuple(visits), farewell=bool(rng.random() < 0.7))
 
 
