@@ -132,10 +132,16 @@ def silent_declines(recognizer: GestureRecognizer, customers: int, train_interac
     from netrobot.sim.batch import simulate_to_mcap
     from netrobot.sim.robot_customer import CustomerPlan, Visit
 
+    import msgspec
+
     shop = load_scenario("camera-shop").narrowed(("ask_price", "ask_zoom"))
+    # shopkeepers who are ignored offer again at the next product: half the offers are
+    # ignored here, so that the model learns it (and what a shake means instead)
+    teaching = msgspec.structs.replace(shop, behaviour=msgspec.structs.replace(
+        shop.behaviour, p_ignore_offer=0.5, p_decline_help=0.5, proactive_share=0.8))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        [recording] = simulate_to_mcap(shop, Path(tmp) / "train.mcap",
+        [recording] = simulate_to_mcap(teaching, Path(tmp) / "train.mcap",
                                        interactions=train_interactions, seed=11,
                                        progress=False, skeletons=True).paths
         data = read_inputs([str(recording)], shop.site, cues=lambda files: recording_cues(

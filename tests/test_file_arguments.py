@@ -54,6 +54,9 @@ ROWS: list[tuple[str, list[str], str, str]] = [
     ("formations", ["formations", "--model", IN, *ISOLATED], "", ""),
     ("clusters", ["clusters", "--model", IN, *ISOLATED], "", ""),
     ("behave", ["behave", "--model", IN, *ISOLATED], "", ""),
+    ("gestures", ["gestures", "--model", IN, *ISOLATED], "", ""),
+    ("teach", ["teach", IN, "--evaluate"], "", ""),
+    ("teach -o", ["teach", "{recording}", "-o", OUT], "", ""),
     ("announce", ["announce", IN, *ISOLATED], "", ""),
     ("view", ["view", "--model", IN, "--port", "0", *ISOLATED], "", ""),
     ("record", ["record", "-o", OUT, "--duration", "0.1", *ISOLATED], "", ""),
@@ -73,7 +76,7 @@ ROWS: list[tuple[str, list[str], str, str]] = [
     ("up", ["up", IN, "--host", "box", "--state-dir", OUT], "topology", "new-state"),
     ("up --config-dir", ["up", "{topology}", "--host", "box", "--config-dir", IN], "", ""),
 ]
-DIRECTORY_INPUTS = {"predict --model", "segments", "formations", "clusters", "behave",
+DIRECTORY_INPUTS = {"predict --model", "segments", "formations", "clusters", "behave", "gestures",
                     "announce", "view", "up --config-dir"}
 INPUT_CASES = ("missing", "directory", "text", "truncated")
 OUTPUT_CASES = ("unwritable", "existing")
