@@ -125,14 +125,14 @@ def repetition_figures(site, n_users: int, rng) -> dict:
 def silent_declines(recognizer: GestureRecognizer, customers: int, train_interactions: int,
                     speed: float) -> dict:
     """The closed loop with and without the gesture service (module docstring)."""
+    import msgspec
+
     from netrobot.bus.local import local_peers
     from netrobot.cli.body import recording_cues
     from netrobot.demo.closed_loop import closed_loop
     from netrobot.learning.model import ShopkeeperModel, read_inputs
     from netrobot.sim.batch import simulate_to_mcap
     from netrobot.sim.robot_customer import CustomerPlan, Visit
-
-    import msgspec
 
     shop = load_scenario("camera-shop").narrowed(("ask_price", "ask_zoom"))
     # shopkeepers who are ignored offer again at the next product: half the offers are
