@@ -215,3 +215,60 @@ def test_the_gesture_service_turns_skeletons_into_gestures_and_counts_bad_ones(z
         assert nods[0].track_id == 4 and 0 < nods[0].confidence <= 1
         assert nod.start_ns - 1.5e9 <= nods[0].start_ns <= nod.end_ns
         assert any(isinstance(s, Attention) for s in got)
+
+
+def _lesson_recording(path, rng, n_users=3):
+    """A recorded lesson: each teacher holds the poses in turn, naming each into their phone."""
+    from netrobot import codec
+    from netrobot.messages import AsrUtterance
+    from netrobot.recording.channels import to_entry
+    from netrobot.recording.writer import RecordingWriter
+
+    samples = []
+    offset = 0
+    for u, style in enumerate(users(n_users, rng)):
+        for p, name in enumerate(POSE_NAMES):
+            c = clip(SITE, style, "pose", rng, pose=p, track_id=10 + u)
+            shift = offset - c.skeletons[0].stamp_ns + 10**18
+            moved = [msgspec.structs.replace(s, stamp_ns=s.stamp_ns + shift)
+                     for s in c.skeletons]
+            samples += [(keys.key("perception", "skeleton", "kinect-1", site="t"), s)
+                        for s in moved]
+            for at, text in ((c.start_ns + 500_000_000, f"this is {name}"),
+                             (c.end_ns - 300_000_000, "next pose")):
+                stamp = at + shift
+                samples.append((keys.key("speech", "utterance", f"phone-{u}", site="t"),
+                                AsrUtterance(stamp_ns=stamp + 400_000_000, frame_id="world",
+                                             source=f"phone-{u}", seq=0,
+                                             utterance_id=f"u{u}-{p}-{at}",
+                                             device_id=f"phone-{u}", speaker_role="customer",
+                                             tap_start_ns=stamp, tap_end_ns=stamp + 400_000_000,
+                                             text=text, confidence=0.9, language="en-US",
+                                             track_id=10 + u)))
+            offset = moved[-1].stamp_ns + 10**9 - 10**18
+    samples.sort(key=lambda ks: ks[1].stamp_ns)
+    with RecordingWriter(path, site="t") as writer:
+        for key, sample in samples:
+            wire = codec.encode(sample)
+            writer.write(to_entry(key, wire.payload, wire.encoding, None, sample.stamp_ns),
+                         sample.stamp_ns)
+    return path
+
+
+def test_netrobot_teach_evaluates_and_writes_a_pose_model(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from netrobot.perception.body_model import BodyModel
+
+    recording = _lesson_recording(tmp_path / "lesson.mcap", np.random.default_rng(12))
+    out = subprocess.run([sys.executable, "-m", "netrobot", "teach", str(recording),
+                          "--evaluate", "-o", str(tmp_path / "body")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout.splitlines()[0])
+    assert report["users"] == 3 and report["pose_accuracy_leave_users_out"] >= 0.8
+    assert report["pose_accuracy_within_users"] >= 0.9
+    model = BodyModel.load(tmp_path / "body")
+    assert model.poses is not None and set(model.poses.classes_) == set(POSE_NAMES)
