@@ -138,7 +138,8 @@ def silent_declines(recognizer: GestureRecognizer, customers: int, train_interac
     # shopkeepers who are ignored offer again at the next product: half the offers are
     # ignored here, so that the model learns it (and what a shake means instead)
     teaching = msgspec.structs.replace(shop, behaviour=msgspec.structs.replace(
-        shop.behaviour, p_ignore_offer=0.5, p_decline_help=0.5, proactive_share=0.8))
+        shop.behaviour, p_ignore_offer=0.5, p_decline_help=0.5, proactive_share=0.8,
+        p_silent_decline=0.4))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         [recording] = simulate_to_mcap(teaching, Path(tmp) / "train.mcap",

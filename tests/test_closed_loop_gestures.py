@@ -11,7 +11,7 @@ import pytest
 
 from netrobot.bus.local import local_peers
 from netrobot.cli.body import recording_cues
-from netrobot.demo.body import simulated_recognizer
+from netrobot.demo.body import gesture_teaching_shop, simulated_recognizer
 from netrobot.demo.closed_loop import closed_loop
 from netrobot.learning.model import ShopkeeperModel, read_inputs
 from netrobot.sim.batch import simulate_to_mcap
@@ -30,8 +30,8 @@ def recognizer():
 @pytest.fixture(scope="module")
 def model(recognizer, tmp_path_factory):
     path = tmp_path_factory.mktemp("gesture-loop") / "train.mcap"
-    [recording] = simulate_to_mcap(SHOP, path, interactions=30, seed=11, progress=False,
-                                   skeletons=True).paths
+    [recording] = simulate_to_mcap(gesture_teaching_shop(SHOP), path, interactions=30, seed=11,
+                                   progress=False, skeletons=True).paths
     data = read_inputs([str(recording)], SHOP.site, cues=lambda files: recording_cues(
         files, recognizer, SHOP.site, track_kind="truth"))
     assert any(r.customer_gesture == "SHAKE" for r in data.rows), "no shake in training"

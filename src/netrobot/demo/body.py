@@ -13,6 +13,7 @@ from netrobot.perception.gestures import GestureRecognizer, labelled_windows
 from netrobot.shop.site import Site
 from netrobot.sim.body import BodyStyle
 from netrobot.sim.body_clips import Clip, clip, users
+from netrobot.sim.scenario import Scenario
 
 GESTURES = ("nod", "shake", "point")
 NOT_GESTURES = ("glance", "look_down", "touch_face", "look_shift", None)
@@ -56,3 +57,14 @@ def simulated_recognizer(site: Site, *, n_users: int = 6, per: int = 3, seed: in
     windows, labels, negatives = training_set(clips_of(site, users(n_users, rng), rng, per=per,
                                                        rates_hz=rates_hz))
     return GestureRecognizer(**params).fit(windows, labels, negatives)  # type: ignore[arg-type]
+
+
+def gesture_teaching_shop(shop: Scenario) -> Scenario:
+    """``shop`` whose customers often decline by a head shake alone, and often ignore an
+    offer (the shopkeeper then offers again at the next product): human-human data where a
+    model sees both what a silent shake means and what a shopkeeper does when none comes."""
+    import msgspec
+
+    return msgspec.structs.replace(shop, behaviour=msgspec.structs.replace(
+        shop.behaviour, p_ignore_offer=0.5, p_decline_help=0.5, proactive_share=0.8,
+        p_silent_decline=0.4))

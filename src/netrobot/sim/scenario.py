@@ -51,14 +51,17 @@ class Behaviour(_Spec, kw_only=True):
     p_customer_farewell: float = 0.7
     p_shake_decline: float = 0.6
     """A decline comes with a head shake ..."""
-    p_silent_decline: float = 0.4
-    """... and of those, this share has no words at all."""
+    p_silent_decline: float = 0.0
+    """... and of those, this share has no words at all (0 by default: the shipped
+    scenarios' human-human data keeps every decline in words, so models trained on it
+    stay as they were; ``bench/gestures.py`` trains on a shop with silent declines)."""
     p_nod_accept: float = 0.5
     p_point_question: float = 0.3
     """A question comes with pointing at the product asked about."""
-    p_ignore_offer: float = 0.2
+    p_ignore_offer: float = 0.0
     """A customer does not respond to an offer of help at all (busy looking): the shopkeeper
-    goes back and offers again at the next product, as people do."""
+    goes back and offers again at the next product, as people do (0 by default, as
+    ``p_silent_decline``)."""
     p_idle_motion: float = 0.6
     """While browsing, someone glances aside, looks down or raises a hand: no gesture."""
 
