@@ -21,9 +21,10 @@ habits) split into training users and **users never seen in training**:
   the share of them offered help again. Same model, same customers, the gesture service on
   or off.
 
-Baselines in the same run: ``gesture_accuracy_untrained_rate`` is not a thing; the baseline
-of the gesture figures is the filler-free recogniser (thresholds only, as in the paper):
-``baseline_thresholds_only``.
+Baselines in the same run: for the gesture figures, the recogniser without filler models,
+rejecting by the absolute and relative thresholds only as the paper does
+(``baseline_thresholds_only``); for the poses, the within-user figure; for the silent
+decline, the same loop without the gesture service.
 
 The last stdout line is one JSON object; progress goes to stderr. ``--quick`` for a small
 run while developing.
@@ -189,9 +190,7 @@ def silent_declines(recognizer: GestureRecognizer, customers: int, train_interac
 
 
 def _customer_of(loop, exchange) -> int:
-    """Which customer (plan number) made an exchange: by time, each visit is one customer."""
-    starts = sorted({e.t_s for e in loop.world.exchanges if e.intent == "decline"})
-    del starts
+    """Which customer (plan number) made an exchange: the one in the shop at its time."""
     customers = [i for i, (t0, t1) in enumerate(_spans(loop)) if t0 <= exchange.t_s <= t1]
     return customers[0] if customers else -1
 
