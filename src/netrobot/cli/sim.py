@@ -56,6 +56,12 @@ from netrobot.sim.scenario import builtin_scenarios, load_scenario
 @click.option("--perceive", is_flag=True, help="Short for --sensors depth.")
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
               help="--sensors depth: detector processes (0: one per core).")
+@click.option(
+    "--skeletons/--no-skeletons",
+    default=False,
+    show_default=True,
+    help="Also body-tracking skeletons (perception/skeleton/<sensor>): heads, arms, gestures.",
+)
 @click.option("--rate-hz", type=float, help="Track and frame rate (default 10, 30 with --depth).")
 @click.option("--installation-error", is_flag=True,
               help="Render depth from sensor poses off the site file's by a seeded installation "
@@ -89,6 +95,7 @@ def simulate(
     sensors: str,
     perceive: bool,
     workers: int,
+    skeletons: bool,
     rate_hz: float | None,
     installation_error: bool,
     plot_path: Path | None,
@@ -112,7 +119,8 @@ def simulate(
     if site is not None:
         shop = shop.in_site(load_site(site))
     if live:
-        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings, service)
+        _run_live(shop, interactions, seed, depth, rate_hz, speed, settings,
+                  dict(service, skeletons=skeletons))
         return
     sensors = "depth" if perceive else sensors
     if sensors != "none" and (depth or installation_error):
@@ -129,14 +137,15 @@ def simulate(
         result = simulate_to_mcap(
             shop, output, interactions=interactions, seed=seed, depth=depth, rate_hz=rate_hz,
             keep_frames=plot_path is not None,
-            installed=installed_site(shop.site, seed=seed) if installation_error else None)
+            installed=installed_site(shop.site, seed=seed) if installation_error else None,
+            skeletons=skeletons)
         perceived = ""
     else:
         from netrobot.demo.perceived import simulate_perceived
 
         result, run = simulate_perceived(shop, output, interactions=interactions, seed=seed,
                                          sensors=sensors, rate_hz=rate_hz,  # type: ignore[arg-type]
-                                         workers=workers or None,
+                                         workers=workers or None, skeletons=skeletons,
                                          keep_frames=plot_path is not None, progress=True)
         perceived = f", {run.tracks} track samples"
         if run.frames:

@@ -126,7 +126,8 @@ def _made(sim_frames: Iterator[Frame], encoder: FrameEncoder, result: BatchResul
 def simulate_perceived(scenario: Scenario, output: str | Path, *, interactions: int,
                        seed: int = 0, sensors: Sensors = "model", rate_hz: float | None = None,
                        workers: int | None = None, keep_frames: bool = False,
-                       progress: bool = False) -> tuple[BatchResult, PerceiveResult]:
+                       progress: bool = False,
+                       skeletons: bool = False) -> tuple[BatchResult, PerceiveResult]:
     """Simulate ``interactions`` and perceive them into ``output`` (one ``.mcap`` file) at
     ``rate_hz`` sensor frames per second (default 10): the simulation's samples go straight
     into batch perception (:func:`~netrobot.perception.batch.perceive_messages`), the
@@ -142,7 +143,7 @@ def simulate_perceived(scenario: Scenario, output: str | Path, *, interactions: 
                                     workers or os.cpu_count() or 1))
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
     encoder = FrameEncoder(scenario, site=scenario.site.name, seed=seed,
-                           detections=sensors == "model")
+                           detections=sensors == "model", skeletons=skeletons)
     result = BatchResult([], interactions, 0.0, 0)
     frames = tqdm(frames, disable=not progress, unit="frame", desc="simulating")
     perceive_messages(_made(frames, encoder, result, keep_frames), output, scenario.site,

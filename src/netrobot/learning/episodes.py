@@ -64,13 +64,14 @@ from netrobot.learning.people import People, Person
 from netrobot.learning.rows import NONE, ActionPair
 from netrobot.learning.segmentation import MotionEvent, Segment, Segmenter
 from netrobot.learning.stops import StopLocations
-from netrobot.messages import AsrUtterance, PersonTrack, SpeakerAssociation
+from netrobot.messages import AsrUtterance, Gesture, PersonTrack, SpeakerAssociation
 from netrobot.recording.reader import FileDamageHandler, read_messages
 from netrobot.shop.site import Site, load_site
 
 ROLES = ("customer", "shopkeeper")
-Observed = PersonTrack | AsrUtterance | SpeakerAssociation
-"""What the online builder reads, as recorded."""
+Observed = PersonTrack | AsrUtterance | SpeakerAssociation | Gesture
+"""What the online builder reads, as recorded (gestures: of a shop where the gesture service
+ran, or added by :func:`add_samples` from the recording's skeletons)."""
 STALE_S = 0.5
 """A track's last sample is its position for this long; after that the person is absent."""
 
@@ -170,7 +171,7 @@ def read_episode(
     if tracks not in TRACK_SOURCES:
         raise ValueError(f"tracks must be one of {TRACK_SOURCES}, not {tracks!r}")
     topics = [f"{ROOT}/*/{tracks}/track/*", f"{ROOT}/*/speech/utterance/*",
-              f"{ROOT}/*/speech/association/*"]
+              f"{ROOT}/*/speech/association/*", f"{ROOT}/*/behaviour/gesture/*"]
     raw: dict[int, list[tuple[int, float, float, float, str]]] = {}
     utterances: list[AsrUtterance] = []
     samples: list[Observed] = []
@@ -178,7 +179,7 @@ def read_episode(
     messages = read_messages(paths, topics=topics, include_invalid=False, on_damage=on_damage)
     for msg in tqdm(messages, disable=not progress, unit="msg", desc="reading"):
         sample = codec.decode_json(msg.data, msg.schema_name, key=msg.topic)
-        if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation):
+        if not isinstance(sample, PersonTrack | AsrUtterance | SpeakerAssociation | Gesture):
             continue
         samples.append(sample)
         if isinstance(sample, PersonTrack):
@@ -263,6 +264,22 @@ def assign_roles(episode: Episode, people: People) -> Episode:
     episode.tracks = tracks
     return episode
 
+
+
+def add_samples(episode: Episode, samples: Iterable[Observed]) -> None:
+    """Merge more samples into an episode's recorded order, by stamp (body cues computed
+    from its skeletons, as the gesture service would have published them)."""
+    extra = sorted(samples, key=lambda s: s.stamp_ns)
+    if not extra:
+        return
+    merged: list[Observed] = []
+    i = 0
+    for sample in episode.samples:
+        while i < len(extra) and extra[i].stamp_ns <= sample.stamp_ns:
+            merged.append(extra[i])
+            i += 1
+        merged.append(sample)
+    episode.samples = merged + extra[i:]
 
 
 # -- the pure pipeline -----------------------------------------------------------------------
@@ -352,6 +369,8 @@ def observe(episode: Episode, builder: OnlineRows) -> list[Action]:
         elif isinstance(sample, SpeakerAssociation):
             builder.see_association(sample)
             continue
+        elif isinstance(sample, Gesture):
+            turns = builder.see_gesture(sample)
         else:
             turn = builder.see_utterance(sample)
             turns = [] if turn is None else [turn]

@@ -39,7 +39,7 @@ arrays under ``clusterer.*`` and ``predictor.*``; loading reads arrays with
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -536,7 +536,8 @@ def expand_inputs(paths: Iterable[str | Path]) -> list[tuple[str, list[Path]]]:
 def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *,
                 stops: StopLocations | None = None, tracks: str = "perception",
                 progress: bool = False, on_damage: FileDamageHandler | None = None,
-                yield_s: float | None = None) -> TrainingData:
+                yield_s: float | None = None,
+                cues: Callable[[list[Path]], Iterable[Any]] | None = None) -> TrainingData:
     """Rows of every input, in argument order. MCAP recordings are turned into rows as
     :func:`netrobot.learning.episodes.rows_from_recording` does, with one stop model for
     all of them (``stops``, or fitted on all their stops); with several recordings, trial
@@ -544,8 +545,16 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
     ``site`` (a site, a shipped site's name or a site file) names the stop locations;
     ``tracks`` is the track source (the network's tracker; ``truth`` only for ablations);
     ``on_damage``: skip damaged chunks of recordings and report them to it (else they
-    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows)."""
-    from netrobot.learning.episodes import read_episode, rows_from_episode, segment_tracks
+    raise); ``yield_s`` is the row builder's yield duration (None: no yield rows).
+    ``cues(files)``: more samples of those recordings (the gestures of their
+    skeletons, as the gesture service publishes them) for the row builder, merged in by
+    stamp."""
+    from netrobot.learning.episodes import (
+        add_samples,
+        read_episode,
+        rows_from_episode,
+        segment_tracks,
+    )
     from netrobot.learning.episodes import stops_by_role as stop_positions_of
     from netrobot.learning.rows import read_interactions_csv
 
@@ -563,6 +572,8 @@ def read_inputs(paths: Iterable[str | Path], site: Site | str = "camera-shop", *
                 episode = read_episode(fs, tracks=tracks, site=shop, progress=progress,
                                        on_damage=on_damage)
                 people += episode.people
+                if cues is not None:
+                    add_samples(episode, cues([Path(f) for f in fs]))
                 segment_tracks(episode)
                 for role, xy in stop_positions_of(episode).items():
                     positions.setdefault(role, []).append(xy)

@@ -65,6 +65,11 @@ class Display(_Spec, kw_only=True):
     table: Box
     viewpoint: Place
 
+    @property
+    def product_point(self) -> tuple[float, float, float]:
+        """Where the product itself is: above its table's centre (what people point at)."""
+        return (self.table.x, self.table.y, self.table.height + 0.1)
+
 
 class Product(_Spec, kw_only=True):
     """A product and its attribute table (``price: 650 dollars``): what the robot states."""
@@ -184,6 +189,14 @@ class Site(_Spec, kw_only=True):
 
     def product(self, product_id: str) -> Product:
         return next(p for p in self.products if p.id == product_id)
+
+    def display(self, product_id: str) -> Display:
+        """The display of ``product_id``; a :class:`ConfigError` listing the known ones if none."""
+        for display in self.displays:
+            if display.product == product_id:
+                return display
+        known = ", ".join(d.product for d in self.displays)
+        raise ConfigError(f"no display of {product_id!r} in site {self.name!r}; known: {known}")
 
     def sensor(self, sensor_id: str) -> Sensor:
         """The sensor ``sensor_id``; a :class:`ConfigError` listing the known ones if none."""

@@ -71,6 +71,7 @@ def simulate_to_mcap(
     depth: bool = False,
     detections: bool = False,
     in_view_only: bool = False,
+    skeletons: bool = False,
     rate_hz: float | None = None,
     keep_frames: bool = False,
     progress: bool = True,
@@ -85,7 +86,7 @@ def simulate_to_mcap(
     sim, frames = run_frames(scenario, interactions, seed, rate_hz=rate_hz)
     encoder = FrameEncoder(scenario, site=scenario.site.name, depth=depth, seed=seed,
                            installed=installed, detections=detections,
-                           in_view_only=in_view_only)
+                           in_view_only=in_view_only, skeletons=skeletons)
     sequencer = Sequencer()
     result = BatchResult([], interactions, 0.0, 0)
     metadata = {
@@ -94,6 +95,7 @@ def simulate_to_mcap(
         "interactions": str(interactions),
         "depth": str(depth),
         "detections": str(detections),
+        "skeletons": str(skeletons),
         "rate_hz": str(rate_hz),
         "simulator": f"netrobot {__version__}",
     }

@@ -48,11 +48,13 @@ class RobotWorld(Service):
     def __init__(self, session: zenoh.Session, scenario: Scenario,
                  plans: Sequence[CustomerPlan], *, robot_id: str = ROBOT_ID, seed: int = 0,
                  speed: float = 1.0, rate_hz: float = 10.0, depth: bool = False,
-                 detections: bool = False, start_delay_s: float = 1.0, max_s: float = 900.0,
-                 perception_tracks: bool = False, **kwargs: object) -> None:
+                 detections: bool = False, skeletons: bool = True, start_delay_s: float = 1.0,
+                 max_s: float = 900.0, perception_tracks: bool = False,
+                 **kwargs: object) -> None:
         """``depth``: the ceiling sensors' depth (of sensors with someone in view, after the
         empty shop's warm-up frames), for detector services; ``detections``: each sensor's
         detections from the detection-level sensor model, for a tracker service;
+        ``skeletons``: body-tracking skeletons, for the gesture service;
         ``perception_tracks``: copies of the true tracks as ``perception/track`` (a perfect
         tracker, for tests of the robot alone)."""
         kwargs.setdefault("site", scenario.site)
@@ -73,7 +75,7 @@ class RobotWorld(Service):
         self.rate_hz = rate_hz
         self.encoder = FrameEncoder(scenario, site=self.site, depth=depth, seed=seed,
                                     epoch_ns=time.time_ns(), detections=detections,
-                                    in_view_only=depth)
+                                    in_view_only=depth, skeletons=skeletons)
         self._lock = threading.Lock()
         self._state: RobotState | None = None
         self.finished = threading.Event()
