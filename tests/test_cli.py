@@ -44,7 +44,7 @@ def test_help_explains_every_command(command):
     assert result.exit_code == 0
     assert len(result.output.splitlines()) > 3
     offline = ("info", "cat", "recover", "demo", "export-atc", "train", "evaluate", "predict",
-               "up", "deploy", "merge", "calibrate", "perceive")
+               "up", "deploy", "merge", "calibrate", "perceive", "teach")
     if command not in offline:  # these read and write files: no session
         for flag in ("--connect", "--listen", "--mode", "--config"):
             assert flag in result.output, (command, flag)
