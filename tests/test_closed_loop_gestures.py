@@ -32,15 +32,18 @@ def model(recognizer, tmp_path_factory):
     path = tmp_path_factory.mktemp("gesture-loop") / "train.mcap"
     [recording] = simulate_to_mcap(gesture_teaching_shop(SHOP), path, interactions=30, seed=11,
                                    progress=False, skeletons=True).paths
-    data = read_inputs([str(recording)], SHOP.site, cues=lambda files: recording_cues(
-        files, recognizer, SHOP.site, track_kind="truth"))
+    # ablation on truth tracks: the simulated skeletons carry the people's true ids, and
+    # joining skeletons to the tracker's tracks is not built yet (issue 21's note)
+    data = read_inputs([str(recording)], SHOP.site, tracks="truth", cues=lambda files:
+                       recording_cues(files, recognizer, SHOP.site, track_kind="truth"))
     assert any(r.customer_gesture == "SHAKE" for r in data.rows), "no shake in training"
     return ShopkeeperModel(kind="improved", site=SHOP.site.name, stops=data.stops).fit(data.rows)
 
 
 def _run(model, recognizer, plans, seed=0):
     with local_peers(3, site=SHOP.site.name) as sessions, closed_loop(
-            sessions, SHOP, model, plans, speed=SPEED, seed=seed, gestures=recognizer) as loop:
+            sessions, SHOP, model, plans, speed=SPEED, seed=seed, gestures=recognizer,
+            track_kind="truth") as loop:
         assert loop.world.wait_finished(240), "the customers did not finish"
     return loop
 
