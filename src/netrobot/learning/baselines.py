@@ -18,7 +18,7 @@ from netrobot.learning.features import BASE_GROUPS, extract_features, speech_ter
 from netrobot.learning.labels import decode_labels, encode_labels
 from netrobot.learning.model_store import check_kind, prefixed, unprefixed
 from netrobot.learning.naive_bayes import IgrMode, WeightedNaiveBayes
-from netrobot.learning.rows import ActionPair
+from netrobot.learning.rows import NONE, ActionPair
 
 
 class MajorityPredictor:
@@ -115,6 +115,7 @@ class NearestNeighbourRetrieval:
         self.vectorizer_ = TfidfVectorizer(analyzer=_speech_analyzer)
         self.matrix_ = self.vectorizer_.fit_transform([r.customer_speech for r in rows])
         self.labels_ = list(y)
+        self.texts_ = [r.shopkeeper_speech for r in rows]
         self._build_index([spatial_key(r) for r in rows])
         return self
 
@@ -126,8 +127,16 @@ class NearestNeighbourRetrieval:
                 self.index_[level].setdefault(k, []).append(i)
 
     def predict(self, rows: Sequence[ActionPair]) -> list[Hashable]:
+        return [self.labels_[i] for i in self.choices(rows)]
+
+    def predict_utterances(self, rows: Sequence[ActionPair]) -> list[str]:
+        """The retrieved response's own words (a retrieval says what was said)."""
+        return [self.texts_[i] for i in self.choices(rows)]
+
+    def choices(self, rows: Sequence[ActionPair]) -> list[int]:
+        """The training row whose response each row gets."""
         queries = self.vectorizer_.transform([r.customer_speech for r in rows])
-        out: list[Hashable] = []
+        out: list[int] = []
         for i, r in enumerate(rows):
             for level in range(3):
                 candidates = self.index_[level].get(spatial_key(r, level))
@@ -135,7 +144,7 @@ class NearestNeighbourRetrieval:
                     break
             assert candidates  # level 2 (the empty key) holds every training row
             sims = (self.matrix_[candidates] @ queries[i].T).toarray().ravel()
-            out.append(self.labels_[candidates[int(np.argmax(sims))]])
+            out.append(candidates[int(np.argmax(sims))])
         return out
 
     def to_config(self) -> dict[str, Any]:
@@ -151,7 +160,8 @@ class NearestNeighbourRetrieval:
         return {"idf": np.asarray(self.vectorizer_.idf_, dtype=np.float64),
                 "matrix.data": m.data.astype(np.float64), "matrix.indices":
                 m.indices.astype(np.int64), "matrix.indptr": m.indptr.astype(np.int64),
-                "keys": np.array(self.keys_, dtype=str).reshape(len(self.keys_), 6)}
+                "keys": np.array(self.keys_, dtype=str).reshape(len(self.keys_), 6),
+                "texts": np.array(self.texts_, dtype=str)}
 
     @classmethod
     def from_arrays(
@@ -166,6 +176,8 @@ class NearestNeighbourRetrieval:
             analyzer=_speech_analyzer, vocabulary={t: i for i, t in enumerate(words)})
         self.vectorizer_.idf_ = np.asarray(arrays["idf"], dtype=np.float64)
         self.labels_ = decode_labels(config["labels"])
+        self.texts_ = [str(t) for t in arrays["texts"]] if "texts" in arrays else [
+            NONE] * len(self.labels_)
         self.matrix_ = sparse.csr_matrix(
             (arrays["matrix.data"], arrays["matrix.indices"], arrays["matrix.indptr"]),
             shape=(len(self.labels_), len(words)))

@@ -8,11 +8,14 @@ Everything that is learned is learned on the training fold only: the robot-actio
 (``make_labeler``: a speech clusterer and its typical utterances), the model, and the
 TF-IDF used to compare utterances. Metrics per test row:
 
+* ``spatial_accuracy``: predicted output formation and its target (the dataset's
+  ``OUTPUT_SPATIAL_STATE`` / ``OUTPUT_STATE_TARGET``) both equal the actual ones.
+* ``speech_similarity``: cosine between TF-IDF vectors (word 1-2-grams, sublinear tf, no
+  stop-word removal, fitted on the training fold's shopkeeper utterances) of what the robot
+  says and the shopkeeper's actual utterance, averaged over the rows where the shopkeeper
+  spoke; a silent prediction scores 0 there.
+* ``speak_accuracy``: the robot speaks exactly when the shopkeeper spoke.
 * ``action_accuracy``: predicted robot action == actual (speech cluster and spatial target).
-* ``spatial_accuracy``: predicted (out_formation, out_formation_target,
-  out_shopkeeper_location) all equal the actual ones.
-* ``speech_similarity``: TF-IDF cosine between the predicted cluster's typical utterance and
-  the shopkeeper's actual utterance; both silent -> 1, exactly one silent -> 0.
 * ``repeat_offer_rate``: among rows where the shopkeeper had already offered help in the
   trial, the share whose predicted utterance offers help again (the paper's VI.B failure);
   ``human_repeat_offer_rate`` is the same for what the human shopkeeper actually said.
@@ -49,6 +52,7 @@ from netrobot.learning.labelers import ActionLabeler, ReferenceClusterLabeler
 from netrobot.learning.labels import ResponseLabel, place_of, spatial_of
 from netrobot.learning.predictor import Predictor, ShopkeeperPredictor
 from netrobot.learning.rows import FORMATIONS, NONE, ActionPair
+from netrobot.learning.similarity import SpeechSimilarity, spoke
 from netrobot.messages import InteractionEvent
 from netrobot.recording.reader import read_messages
 
@@ -56,12 +60,11 @@ from netrobot.recording.reader import read_messages
 
 
 def spatial_accuracy(predicted: Sequence[ResponseLabel], actual: Sequence[ResponseLabel]) -> float:
-    """Share of rows whose formation, formation target and location are all right."""
+    """Share of rows whose output formation and its target (the dataset's
+    ``OUTPUT_SPATIAL_STATE`` / ``OUTPUT_STATE_TARGET``) are both right."""
     if not actual:
         return float("nan")
-    return sum(p.spatial == a.spatial for p, a in zip(predicted, actual, strict=True)) / len(
-        actual
-    )
+    return sum(p[1:3] == a[1:3] for p, a in zip(predicted, actual, strict=True)) / len(actual)
 
 
 def action_accuracy(predicted: Sequence[Hashable], actual: Sequence[Hashable]) -> float:
@@ -71,47 +74,21 @@ def action_accuracy(predicted: Sequence[Hashable], actual: Sequence[Hashable]) -
     return sum(p == a for p, a in zip(predicted, actual, strict=True)) / len(actual)
 
 
-class SpeechSimilarity:
-    """TF-IDF cosine of utterances, with silence handled explicitly (see module docstring).
-
-    Fitted on the training fold's shopkeeper speech: the IDF says which words are
-    distinctive in what shopkeepers say, without peeking at the test fold.
-    """
-
-    def fit(self, texts: Sequence[str]) -> SpeechSimilarity:
-        from sklearn.feature_extraction.text import TfidfVectorizer
-
-        spoken = [t for t in texts if t != NONE] or ["empty"]
-        self.vectorizer_ = TfidfVectorizer().fit(spoken)
-        return self
-
-    def scores(self, predicted: Sequence[str], actual: Sequence[str]) -> np.ndarray:
-        """Per-pair similarity in [0, 1]."""
-        out = np.zeros(len(actual))
-        both = [
-            i for i, (p, a) in enumerate(zip(predicted, actual, strict=True))
-            if p != NONE and a != NONE
-        ]
-        for i, (p, a) in enumerate(zip(predicted, actual, strict=True)):
-            if p == NONE and a == NONE:
-                out[i] = 1.0
-        if both:
-            vp = self.vectorizer_.transform([predicted[i] for i in both])
-            va = self.vectorizer_.transform([actual[i] for i in both])
-            cos = np.asarray(vp.multiply(va).sum(axis=1)).ravel()  # rows are L2-normalised
-            for k, i in enumerate(both):
-                same = predicted[i].strip().lower() == actual[i].strip().lower()
-                out[i] = 1.0 if same else float(min(1.0, cos[k]))
-        return out
+def speak_accuracy(predicted: Sequence[str], actual: Sequence[str]) -> float:
+    """Share of rows where the robot speaks exactly when the shopkeeper spoke (texts,
+    :data:`NONE` or ``""`` for silence)."""
+    if not actual:
+        return float("nan")
+    return sum(spoke(p) == spoke(a) for p, a in zip(predicted, actual, strict=True)) / len(
+        actual)
 
 
 def speech_similarity(
     predicted: Sequence[str], actual: Sequence[str], train_texts: Sequence[str]
 ) -> float:
-    """Mean :class:`SpeechSimilarity` of predicted vs actual utterances."""
-    if not actual:
-        return float("nan")
-    return float(SpeechSimilarity().fit(train_texts).scores(predicted, actual).mean())
+    """Mean :class:`SpeechSimilarity` over the rows where the shopkeeper spoke."""
+    s = SpeechSimilarity().fit(train_texts).scores(predicted, actual)
+    return float(np.nanmean(s)) if np.isfinite(s).any() else float("nan")
 
 
 def formation_confusion(
@@ -151,6 +128,46 @@ def _as_action(label: Hashable) -> ResponseLabel:
     raise TypeError(f"a model predicted {label!r}, not a ResponseLabel")
 
 
+def said_by(model: Any, rows: Sequence[ActionPair], predicted: Sequence[ResponseLabel],
+            labeler: ActionLabeler) -> list[str]:
+    """What the robot says for each predicted action: the model's own words when it chooses
+    them (``predict_utterances``, e.g. retrieval of a training utterance), else the
+    labeler's utterance of the predicted class at its place."""
+    if hasattr(model, "predict_utterances"):
+        return [t or NONE for t in model.predict_utterances(rows)]
+    return [labeler.utterance(p.speech, place_of(p)) for p in predicted]
+
+
+def score_rows(predicted: Sequence[ResponseLabel], actual: Sequence[ResponseLabel],
+               said: Sequence[str], rows: Sequence[ActionPair],
+               similarity: SpeechSimilarity) -> dict[str, Any]:
+    """The metrics of one set of predictions, as sums (pooled over folds by the caller):
+    ``n``, ``n_spoken`` (rows where the shopkeeper spoke) and the sums of each metric."""
+    actual_text = [r.shopkeeper_speech for r in rows]
+    sims = similarity.scores(said, actual_text)
+    spoken = np.isfinite(sims)
+    return {
+        "n": len(rows),
+        "n_spoken": int(spoken.sum()),
+        "spatial_accuracy": spatial_accuracy(predicted, actual) * len(rows) if rows else 0.0,
+        "speech_similarity": float(sims[spoken].sum()),
+        "speak_accuracy": speak_accuracy(said, actual_text) * len(rows) if rows else 0.0,
+        "action_accuracy": action_accuracy(predicted, actual) * len(rows) if rows else 0.0,
+    }
+
+
+METRICS = ("spatial_accuracy", "speech_similarity", "speak_accuracy", "action_accuracy")
+"""What :func:`cross_validate` reports per model (pooled over the test rows of all folds;
+speech similarity over the rows where the shopkeeper spoke)."""
+
+
+def _means(sums: dict[str, Any]) -> dict[str, float]:
+    n, n_spoken = sums["n"], sums["n_spoken"]
+    return {k: (sums[k] / (n_spoken if k == "speech_similarity" else n)
+                if (n_spoken if k == "speech_similarity" else n) else float("nan"))
+            for k in METRICS}
+
+
 def cross_validate(
     rows: Sequence[ActionPair],
     make_model: Callable[[], Predictor],
@@ -160,10 +177,9 @@ def cross_validate(
 ) -> dict[str, Any]:
     """Grouped K-fold (by trial) evaluation of a model; pure apart from the model's work.
 
-    Returns the pooled metrics (``spatial_accuracy``, ``speech_similarity``,
-    ``action_accuracy``; means over all test rows), their per-fold values under
-    ``"per_fold"``, ``formation_confusion`` (summed over folds), and ``n_rows``,
-    ``n_trials``, ``folds``.
+    Returns the pooled :data:`METRICS` (means over all test rows, speech similarity over
+    those where the shopkeeper spoke), their per-fold values under ``"per_fold"``,
+    ``formation_confusion`` (summed over folds), and ``n_rows``, ``n_trials``, ``folds``.
     """
     from sklearn.model_selection import GroupKFold
 
@@ -172,9 +188,8 @@ def cross_validate(
     n_trials = len(set(groups))
     if n_trials < folds:
         raise ValueError(f"{n_trials} trials cannot make {folds} grouped folds")
-    per_fold: dict[str, list[float]] = {"spatial_accuracy": [], "speech_similarity": [],
-                                        "action_accuracy": []}
-    pooled: dict[str, float] = dict.fromkeys(per_fold, 0.0)
+    per_fold: dict[str, list[float]] = {k: [] for k in METRICS}
+    pooled: dict[str, Any] = dict.fromkeys(("n", "n_spoken", *METRICS), 0.0)
     confusion: dict[str, Any] | None = None
     n_offered = n_repeats = n_human_repeats = 0
     for train_idx, test_idx in GroupKFold(n_splits=folds).split(rows, groups=groups):
@@ -186,26 +201,22 @@ def cross_validate(
         actual = labeler.transform(test)
         model = make_model().fit(train, y_train)
         predicted = [_as_action(p) for p in model.predict(test)]
+        said = said_by(model, test, predicted, labeler)
         sim = SpeechSimilarity().fit([r.shopkeeper_speech for r in train])
-        said = [labeler.utterance(p.speech, place_of(p)) for p in predicted]
-        sims = sim.scores(said, [r.shopkeeper_speech for r in test])
+        fold = score_rows(predicted, actual, said, test, sim)
         offered = offered_before(test)
-        fold = {
-            "spatial_accuracy": spatial_accuracy(predicted, actual),
-            "speech_similarity": float(sims.mean()),
-            "action_accuracy": action_accuracy(predicted, actual),
-        }
         n_offered += sum(offered)
         n_repeats += sum(o and bool(OFFER_HELP.search(t.lower())) for o, t in zip(
             offered, said, strict=True))
         n_human_repeats += sum(o and bool(OFFER_HELP.search(r.shopkeeper_speech.lower()))
                                for o, r in zip(offered, test, strict=True))
-        for k, v in fold.items():
+        for k, v in _means(fold).items():
             per_fold[k].append(v)
-            pooled[k] += v * len(test)
+        for k in pooled:
+            pooled[k] += fold[k]
         c = formation_confusion(predicted, actual)
         confusion = c if confusion is None else _add_confusion(confusion, c)
-    result: dict[str, Any] = {k: v / len(rows) for k, v in pooled.items()}
+    result: dict[str, Any] = _means(pooled)
     result["repeat_offer_rate"] = n_repeats / n_offered if n_offered else float("nan")
     result["human_repeat_offer_rate"] = (
         n_human_repeats / n_offered if n_offered else float("nan"))
