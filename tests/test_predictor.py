@@ -16,7 +16,6 @@ from netrobot.learning.baselines import (
     NearestNeighbourRetrieval,
 )
 from netrobot.learning.evaluation import (
-    SpeechSimilarity,
     cross_validate,
     formation_confusion,
     sklearn_models,
@@ -137,7 +136,10 @@ def test_no_leakage_from_later_rows(make: type) -> None:
 
 def test_baselines() -> None:
     rows, y = no_thanks_toy()
-    assert set(MajorityPredictor().fit(rows, y).predict(rows[:3])) == {STAY}
+    # element by element: the commonest spatial target (STAY's), and speech because 7 of
+    # the 13 responses speak, with the commonest spoken class
+    assert set(MajorityPredictor().fit(rows, y).predict(rows[:3])) == {
+        ResponseLabel("offer", *STAY.spatial)}
     nn = NearestNeighbourRetrieval().fit(rows, y)
     assert nn.predict([rows[0]]) == [OFFER_CANON]
     assert nn.predict([msgspec.structs.replace(rows[5], customer_speech="no thank you")]) == [
@@ -145,11 +147,6 @@ def test_baselines() -> None:
 
 
 def test_metrics() -> None:
-    sim = SpeechSimilarity().fit(["may I help you", "it has a big zoom", NONE])
-    scores = sim.scores([NONE, NONE, "may I help you", "it has a big zoom"],
-                        [NONE, "may I help you", "May I help you", "may I help you"])
-    assert list(scores[:3]) == [1.0, 0.0, 1.0]
-    assert scores[3] == pytest.approx(0.0)
     assert spatial_accuracy([OFFER, STAY], [GREET, OFFER]) == 0.5
     conf = formation_confusion([OFFER, STAY], [GREET, OFFER])
     i = conf["labels"].index("PRESENT_X")

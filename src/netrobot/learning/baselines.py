@@ -15,18 +15,31 @@ import numpy as np
 from scipy import sparse
 
 from netrobot.learning.features import BASE_GROUPS, extract_features, speech_terms
-from netrobot.learning.labels import decode_labels, encode_labels
+from netrobot.learning.labels import ResponseLabel, decode_labels, encode_labels
 from netrobot.learning.model_store import check_kind, prefixed, unprefixed
 from netrobot.learning.naive_bayes import IgrMode, WeightedNaiveBayes
 from netrobot.learning.rows import NONE, ActionPair
 
 
 class MajorityPredictor:
-    """The most frequent training action for every row: the floor any model must beat."""
+    """The majority answer for every row: the floor any model must beat.
+
+    For robot actions, element by element (the most frequent joint action is silence on
+    the real data, though the shopkeeper speaks in 4 rows out of 5): the most frequent
+    spatial target; speak if the shopkeeper spoke in most rows, then the most frequent
+    speech class, else silence. Other labels: the most frequent one.
+    """
 
     def fit(self, rows: Sequence[ActionPair], y: Sequence[Hashable]) -> MajorityPredictor:
         del rows
-        self.label_ = Counter(y).most_common(1)[0][0]
+        labels = list(y)
+        self.label_ = Counter(labels).most_common(1)[0][0]
+        if all(isinstance(a, ResponseLabel) for a in labels):
+            spatial = Counter(a.spatial for a in labels).most_common(1)[0][0]
+            spoken = [a.speech for a in labels if a.speech != NONE]
+            speech = (Counter(spoken).most_common(1)[0][0]
+                      if 2 * len(spoken) > len(labels) else NONE)
+            self.label_ = ResponseLabel(speech, *spatial)
         return self
 
     def predict(self, rows: Sequence[ActionPair]) -> list[Hashable]:

@@ -131,11 +131,13 @@ def _as_action(label: Hashable) -> ResponseLabel:
 def said_by(model: Any, rows: Sequence[ActionPair], predicted: Sequence[ResponseLabel],
             labeler: ActionLabeler) -> list[str]:
     """What the robot says for each predicted action: the model's own words when it chooses
-    them (``predict_utterances``, e.g. retrieval of a training utterance), else the
-    labeler's utterance of the predicted class at its place."""
-    if hasattr(model, "predict_utterances"):
-        return [t or NONE for t in model.predict_utterances(rows)]
-    return [labeler.utterance(p.speech, place_of(p)) for p in predicted]
+    them (``predict_utterances``: retrieval, the improved model's expected-similarity
+    choice), else (or where it gives None) the labeler's utterance of the predicted class
+    at its place."""
+    own: Sequence[str | None] = (model.predict_utterances(rows)
+                                 if hasattr(model, "predict_utterances") else [None] * len(rows))
+    return [labeler.utterance(p.speech, place_of(p)) if t is None else (t or NONE)
+            for p, t in zip(predicted, own, strict=True)]
 
 
 def score_rows(predicted: Sequence[ResponseLabel], actual: Sequence[ResponseLabel],
@@ -161,7 +163,7 @@ METRICS = ("spatial_accuracy", "speech_similarity", "speak_accuracy", "action_ac
 speech similarity over the rows where the shopkeeper spoke)."""
 
 
-def _means(sums: dict[str, Any]) -> dict[str, float]:
+def metric_means(sums: dict[str, Any]) -> dict[str, float]:
     n, n_spoken = sums["n"], sums["n_spoken"]
     return {k: (sums[k] / (n_spoken if k == "speech_similarity" else n)
                 if (n_spoken if k == "speech_similarity" else n) else float("nan"))
@@ -210,13 +212,13 @@ def cross_validate(
             offered, said, strict=True))
         n_human_repeats += sum(o and bool(OFFER_HELP.search(r.shopkeeper_speech.lower()))
                                for o, r in zip(offered, test, strict=True))
-        for k, v in _means(fold).items():
+        for k, v in metric_means(fold).items():
             per_fold[k].append(v)
         for k in pooled:
             pooled[k] += fold[k]
         c = formation_confusion(predicted, actual)
         confusion = c if confusion is None else _add_confusion(confusion, c)
-    result: dict[str, Any] = _means(pooled)
+    result: dict[str, Any] = metric_means(pooled)
     result["repeat_offer_rate"] = n_repeats / n_offered if n_offered else float("nan")
     result["human_repeat_offer_rate"] = (
         n_human_repeats / n_offered if n_offered else float("nan"))

@@ -1,5 +1,13 @@
 """Linear heads of the improved predictor: one-vs-rest linear SVMs on encoded feature groups,
-with softmax confidences calibrated on held-out trials."""
+with softmax confidences calibrated on held-out trials.
+
+Scale: every liblinear fit of a head (the inner folds x C grid and the final fit) is
+independent, so they run concurrently on ``n_jobs`` threads (liblinear releases the GIL;
+X is shared, not copied). The speech head, with hundreds of classes, calibrates its
+temperature on one held-out split of the trials (``calibration="holdout"``) instead of
+``inner_folds`` out-of-fold fits: the temperature is one number, and one held-out fold
+estimates it as well as three, at a third of the cost.
+"""
 
 from __future__ import annotations
 
@@ -51,12 +59,16 @@ class LinearHead:
         grid: Sequence[float] = SPATIAL_C_GRID,
         inner_folds: int = 3,
         random_state: int = 0,
+        calibration: Literal["cv", "holdout"] = "cv",
+        n_jobs: int | None = -1,
     ) -> None:
         self.groups = tuple(groups)
         self.C = C
         self.grid = tuple(grid)
         self.inner_folds = inner_folds
         self.random_state = random_state
+        self.calibration = calibration
+        self.n_jobs = n_jobs
 
     def _fit_linear(
         self, X: sparse.csr_matrix, y: np.ndarray, n_classes: int, C: float
@@ -83,41 +95,59 @@ class LinearHead:
     def fit(
         self, feats: Sequence[Features], targets: Sequence[Hashable], trial_ids: Sequence[str]
     ) -> LinearHead:
+        from joblib import Parallel, delayed
+
         self.classes_ = sorted(set(targets))  # type: ignore[type-var]
         index = {c: k for k, c in enumerate(self.classes_)}
         y = np.array([index[t] for t in targets])
         k = len(self.classes_)
         grid = self.grid if self.C == "cv" else (float(self.C),)
-        oof = self._out_of_fold(feats, y, trial_ids, grid)
-        if oof is None:
-            self.C_, self.temperature_ = grid[0] if len(grid) else 1.0, 1.0
-        else:
-            accs = [float((d.argmax(axis=1) == y).mean()) for d in oof]
-            best = int(np.argmax(accs))  # first maximum: the smallest C among ties
-            self.C_, self.cv_accuracy_ = grid[best], accs[best]
-            self.temperature_ = _fit_temperature(oof[best], y)
         self.encoder_ = TermEncoder(self.groups).fit(feats)
-        self.coef_, self.intercept_ = self._fit_linear(
-            self.encoder_.transform(feats), y, k, float(self.C_))
-        return self
-
-    def _out_of_fold(
-        self, feats: Sequence[Features], y: np.ndarray, trial_ids: Sequence[str],
-        grid: Sequence[float],
-    ) -> list[np.ndarray] | None:
-        from sklearn.model_selection import GroupKFold
-
-        folds = min(self.inner_folds, len(set(trial_ids)))
-        if folds < 2 or len(set(y.tolist())) < 2:
-            return None
-        out = [np.zeros((len(y), len(self.classes_))) for _ in grid]
-        for tr, te in GroupKFold(n_splits=folds).split(y, groups=list(trial_ids)):
+        X = self.encoder_.transform(feats)
+        splits = self._splits(feats, y, trial_ids)
+        inner = []  # (split, C, Xte rows) per held-out fit
+        jobs = []
+        for tr, te in splits:
             enc = TermEncoder(self.groups).fit([feats[i] for i in tr])
             Xtr, Xte = enc.transform([feats[i] for i in tr]), enc.transform([feats[i] for i in te])
-            for d, C in zip(out, grid, strict=True):
-                coef, b = self._fit_linear(Xtr, y[tr], len(self.classes_), C)
-                d[te] = np.asarray(Xte @ coef.T) + b
-        return out
+            for C in grid:
+                inner.append((te, C, Xte))
+                jobs.append(delayed(self._fit_linear)(Xtr, y[tr], k, C))
+        final_C = grid[0] if len(grid) == 1 else None
+        if final_C is not None:  # the final fit needs no inner result: run it alongside
+            jobs.append(delayed(self._fit_linear)(X, y, k, float(final_C)))
+        fitted = Parallel(n_jobs=self.n_jobs, prefer="threads")(jobs) if jobs else []
+        if not splits:
+            self.C_, self.temperature_ = grid[0] if len(grid) else 1.0, 1.0
+        else:
+            out = {C: np.full((len(y), k), np.nan) for C in grid}
+            held = np.zeros(len(y), dtype=bool)
+            for (te, C, Xte), (coef, b) in zip(inner, fitted, strict=False):
+                out[C][te] = np.asarray(Xte @ coef.T) + b
+                held[te] = True
+            accs = [float((out[C][held].argmax(axis=1) == y[held]).mean()) for C in grid]
+            best = int(np.argmax(accs))  # first maximum: the smallest C among ties
+            self.C_, self.cv_accuracy_ = grid[best], accs[best]
+            self.temperature_ = _fit_temperature(out[self.C_][held], y[held])
+        if final_C is not None:
+            self.coef_, self.intercept_ = fitted[-1]
+        else:
+            self.coef_, self.intercept_ = self._fit_linear(X, y, k, float(self.C_))
+        return self
+
+    def _splits(
+        self, feats: Sequence[Features], y: np.ndarray, trial_ids: Sequence[str]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Grouped (by trial) inner splits: ``inner_folds`` of them, or the first one alone
+        with ``calibration="holdout"``; none when there are too few trials or classes."""
+        from sklearn.model_selection import GroupKFold
+
+        del feats
+        folds = min(self.inner_folds, len(set(trial_ids)))
+        if folds < 2 or len(set(y.tolist())) < 2:
+            return []
+        splits = list(GroupKFold(n_splits=folds).split(y, groups=list(trial_ids)))
+        return splits[:1] if self.calibration == "holdout" else splits
 
     def decision_function(self, feats: Sequence[Features]) -> np.ndarray:
         """Row by row, gathering the coefficients of each row's non-zero columns: no sparse
@@ -135,7 +165,8 @@ class LinearHead:
     def to_config(self) -> dict[str, Any]:
         return {"kind": "LinearHead", "groups": list(self.groups),
                 "C": self.C, "grid": list(self.grid), "inner_folds": self.inner_folds,
-                "random_state": self.random_state, "C_": float(self.C_),
+                "random_state": self.random_state, "calibration": self.calibration,
+                "C_": float(self.C_),
                 "temperature_": float(self.temperature_),
                 "classes": encode_labels(self.classes_), "encoder": self.encoder_.to_config()}
 
@@ -152,7 +183,8 @@ class LinearHead:
         check_kind(config, "LinearHead")
         self = cls(config["groups"], C=config["C"], grid=config["grid"],
                    inner_folds=int(config["inner_folds"]),
-                   random_state=int(config["random_state"]))
+                   random_state=int(config["random_state"]),
+                   calibration=config.get("calibration", "cv"))
         self.C_, self.temperature_ = float(config["C_"]), float(config["temperature_"])
         self.classes_ = decode_labels(config["classes"])
         self.encoder_ = TermEncoder.from_arrays(config["encoder"], unprefixed("encoder.", arrays))

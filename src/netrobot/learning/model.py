@@ -50,9 +50,9 @@ import numpy as np
 from netrobot.learning.baselines import FaithfulPredictor, MajorityPredictor
 from netrobot.learning.evaluation import (
     SpeechSimilarity,
-    action_accuracy,
     formation_confusion,
-    spatial_accuracy,
+    metric_means,
+    score_rows,
 )
 from netrobot.learning.features import TrialHistory
 from netrobot.learning.initiative import YIELD_S
@@ -276,8 +276,12 @@ class ShopkeeperModel:
 
     # -- prediction ---------------------------------------------------------------------------
     def _predict_one(self, history: TrialHistory, prefix: list[ActionPair],
-                     row: ActionPair) -> tuple[ResponseLabel, float]:
+                     row: ActionPair) -> tuple[ResponseLabel, float] | tuple[
+                         ResponseLabel, float, str | None]:
         predictor = self.predictor_
+        if hasattr(predictor, "predict_next_said"):
+            label, confidence, text = predictor.predict_next_said(history, row)
+            return _as_action(label), float(confidence), text
         if hasattr(predictor, "predict_next"):
             label, confidence = predictor.predict_next(history, row)
             return _as_action(label), float(confidence)
@@ -291,10 +295,23 @@ class ShopkeeperModel:
             return _as_action(predictor.classes_[j]), float(p[j])
         return _as_action(predictor.predict(batch)[-1]), 1.0
 
-    def _prediction(self, action: ResponseLabel, confidence: float) -> Prediction:
+    def _prediction(self, action: ResponseLabel, confidence: float,
+                    text: str | None = None) -> Prediction:
+        """``text``: the predictor's own words (``NONE``: silent; None: the class's, see
+        :meth:`say`). A class with a product template still states the current table's
+        values: the template wins over chosen words, which may hold an old price."""
+        place = place_of(action)
+        if text is None:
+            said = self.say(action.speech, place)
+        elif text == NONE:
+            said = ""
+        else:
+            slots = getattr(self, "slots_", None)
+            filled = (slots.say(action.speech, place, self.products or ())
+                      if slots is not None and self.utterance(action.speech, place) else None)
+            said = filled or text
         return Prediction(formation=action.formation, target=action.formation_target,
-                          location=action.location,
-                          utterance=self.say(action.speech, place_of(action)),
+                          location=action.location, utterance=said,
                           speech_cluster=action.speech, confidence=float(confidence))
 
     def predict_next(self, history: TrialHistory, row: ActionPair,
@@ -303,8 +320,7 @@ class ShopkeeperModel:
         not modified: call ``history.update(row_with_response)`` once the turn is over).
         ``prefix`` (the earlier rows themselves) is only needed by predictors without
         ``predict_next``; row's own response fields are ignored."""
-        action, confidence = self._predict_one(history, list(prefix), inputs_only(row))
-        return self._prediction(action, confidence)
+        return self._prediction(*self._predict_one(history, list(prefix), inputs_only(row)))
 
     def predict_trial(self, rows: Sequence[ActionPair], *, online: bool = False
                       ) -> list[Prediction]:
@@ -322,6 +338,9 @@ class ShopkeeperModel:
             return []
         predictor = self.predictor_
         if not online:
+            if hasattr(predictor, "predict_said"):
+                return [self._prediction(_as_action(a), c, t)
+                        for a, c, t in predictor.predict_said(rows)]
             if hasattr(predictor, "predict_with_confidence"):
                 return [self._prediction(_as_action(a), c)
                         for a, c in predictor.predict_with_confidence(rows)]
@@ -345,15 +364,14 @@ class ShopkeeperModel:
         """Metrics of :meth:`predict_trial` on ``rows`` against what the shopkeeper did
         (speech similarity's IDF from these rows' shopkeeper speech)."""
         rows = list(rows)
-        predicted = [p.action for p in self.predict_trial(rows)]
+        predictions = self.predict_trial(rows)
+        predicted = [p.action for p in predictions]
         actual = self.labels(rows)
-        said = [self.utterance(p.speech, place_of(p)) or NONE for p in predicted]
-        sim = SpeechSimilarity().fit([r.shopkeeper_speech for r in rows])
+        said = [p.utterance or NONE for p in predictions]
+        sums = score_rows(predicted, actual, said, rows,
+                          SpeechSimilarity().fit([r.shopkeeper_speech for r in rows]))
         return {
-            "spatial_accuracy": spatial_accuracy(predicted, actual),
-            "speech_similarity": float(sim.scores(said, [r.shopkeeper_speech for r in rows])
-                                       .mean()) if rows else float("nan"),
-            "action_accuracy": action_accuracy(predicted, actual),
+            **metric_means(sums),
             "formation_confusion": formation_confusion(predicted, actual),
             "n_rows": len(rows),
             "n_trials": len({r.trial for r in rows}),

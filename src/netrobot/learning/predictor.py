@@ -38,7 +38,8 @@ from netrobot.learning.heads import SPEECH_C, SPEECH_C_GRID, LinearHead, softmax
 from netrobot.learning.labels import spatial_of
 from netrobot.learning.model_store import check_kind, prefixed, unprefixed
 from netrobot.learning.naive_bayes import EventModel, IgrMode, WeightedNaiveBayes
-from netrobot.learning.rows import ActionPair
+from netrobot.learning.rows import NONE, ActionPair
+from netrobot.learning.speech_choice import UtteranceChooser
 
 
 class Predictor(Protocol):
@@ -124,6 +125,7 @@ class ShopkeeperPredictor:
         weight_scale: Mapping[str, float] | None = None,
         speech_head: Literal["linear", "nb"] = "linear",
         speech_C: float | Literal["cv"] = SPEECH_C,
+        wording: Literal["expected", "class"] = "expected",
     ) -> None:
         self.alpha = alpha
         self.igr = igr
@@ -136,6 +138,7 @@ class ShopkeeperPredictor:
         self.weight_scale = weight_scale
         self.speech_head = speech_head
         self.speech_C = speech_C
+        self.wording = wording
 
     def _spatial_groups(self) -> tuple[str, ...]:
         """Default groups of the spatial stage: every group for the linear head (it weighs
@@ -175,6 +178,13 @@ class ShopkeeperPredictor:
             index = {c: k for k, c in enumerate(self.spatial_model_.classes_)}
             self.class_spatial_ = np.array([index[spatial_of(c)] for c in self.classes_])
             self._fit_speech_head(feats, labels, [r.trial for r in rows])
+        self.chooser_: UtteranceChooser | None = None
+        if self.wording == "expected" and all(hasattr(c, "speech") for c in self.classes_):
+            self.chooser_ = UtteranceChooser().fit(
+                [r.shopkeeper_speech for r in rows], labels, self.classes_,
+                [c.speech == NONE for c in self.classes_])  # type: ignore[attr-defined]
+        elif self.wording not in ("expected", "class"):
+            raise ValueError(f"unknown wording {self.wording!r}")
         return self
 
     def _fit_speech_head(self, feats: Sequence[Features], labels: Sequence[Hashable],
@@ -185,7 +195,8 @@ class ShopkeeperPredictor:
             raise ValueError(f"unknown speech head {self.speech_head!r}")
         speech = [a.speech for a in labels]  # type: ignore[attr-defined]
         self.speech_model_ = LinearHead((*BASE_GROUPS, *HISTORY_GROUPS), C=self.speech_C,
-                                        grid=SPEECH_C_GRID).fit(feats, speech, trial_ids)
+                                        grid=SPEECH_C_GRID, calibration="holdout",
+                                        ).fit(feats, speech, trial_ids)
         index = {c: k for k, c in enumerate(self.speech_model_.classes_)}
         self.class_speech_ = np.array([index[c.speech] for c in self.classes_])  # type: ignore[attr-defined]
 
@@ -240,6 +251,31 @@ class ShopkeeperPredictor:
         proba, chosen = self._proba_and_choice(extract_features(rows, history=True))
         return [(self.classes_[j], float(proba[i, j])) for i, j in enumerate(chosen)]
 
+    def predict_said(self, rows: Sequence[ActionPair]) -> list[tuple[Hashable, float, str | None]]:
+        """(action, its probability, what to say) per row; the words are the
+        :class:`UtteranceChooser`'s (``NONE``: silent), None when the wording is the
+        class's (``wording="class"``, or a model saved before the chooser)."""
+        proba, chosen = self._proba_and_choice(extract_features(rows, history=True))
+        return [(self.classes_[j], float(proba[i, j]), self._words(proba[i]))
+                for i, j in enumerate(chosen)]
+
+    def predict_utterances(self, rows: Sequence[ActionPair]) -> list[str | None]:
+        """What the robot says for each row (None: its class's utterance; see
+        :meth:`predict_said`)."""
+        return [t for _, _, t in self.predict_said(rows)]
+
+    def _words(self, proba: np.ndarray) -> str | None:
+        chooser = getattr(self, "chooser_", None)
+        return None if chooser is None else chooser.choose(proba)
+
+    def predict_next_said(self, history: TrialHistory, row: ActionPair
+                          ) -> tuple[Hashable, float, str | None]:
+        """:meth:`predict_next` and what to say (as :meth:`predict_said`)."""
+        feats = base_features(row)
+        feats.update(history.features(row))
+        proba, chosen = self._proba_and_choice([feats])
+        return self.classes_[int(chosen[0])], float(proba[0, chosen[0]]), self._words(proba[0])
+
     def predict_next(self, history: TrialHistory, row: ActionPair) -> tuple[Hashable, float]:
         """Online: the next action for ``row`` given what happened earlier in the trial.
 
@@ -269,6 +305,8 @@ class ShopkeeperPredictor:
             "weight_scale": None if self.weight_scale is None else dict(self.weight_scale),
             "speech_head": self.speech_head,
             "speech_C": self.speech_C,
+            "wording": self.wording,
+            "chooser": None if self.chooser_ is None else self.chooser_.to_config(),
             "action_model": self.model_.to_config(),
             "spatial_model": spatial,
             "speech_model": (None if self.speech_model_ is None
@@ -283,6 +321,8 @@ class ShopkeeperPredictor:
         if self.speech_model_ is not None:
             out.update(prefixed("speech.", self.speech_model_.to_arrays()))
             out["class_speech"] = self.class_speech_.astype(np.int64)
+        if self.chooser_ is not None:
+            out.update(prefixed("chooser.", self.chooser_.to_arrays()))
         return out
 
     @classmethod
@@ -297,7 +337,8 @@ class ShopkeeperPredictor:
                    event_models=config["event_models"],
                    weight_scale=config.get("weight_scale"),
                    speech_head=config.get("speech_head", "nb"),
-                   speech_C=config.get("speech_C", SPEECH_C))
+                   speech_C=config.get("speech_C", SPEECH_C),
+                   wording=config.get("wording", "class"))
         self.model_ = WeightedNaiveBayes.from_arrays(
             config["action_model"], unprefixed("action.", arrays))
         self.classes_ = self.model_.classes_
@@ -313,4 +354,8 @@ class ShopkeeperPredictor:
             self.speech_model_ = LinearHead.from_arrays(config["speech_model"],
                                                         unprefixed("speech.", arrays))
             self.class_speech_ = np.asarray(arrays["class_speech"], dtype=np.int64)
+        self.chooser_ = None
+        if config.get("chooser") is not None:
+            self.chooser_ = UtteranceChooser.from_arrays(config["chooser"],
+                                                         unprefixed("chooser.", arrays))
         return self

@@ -5,7 +5,8 @@ the same encoded inputs the improved model sees: state, customer speech and the 
 groups, :class:`~netrobot.learning.encoding.TermEncoder`), and answer with the response
 among theirs that is most like the others (the medoid, by the evaluation's own utterance
 similarity, :class:`~netrobot.learning.similarity.SpeechSimilarity`; silence is like nothing,
-so it is chosen only when every neighbour was silent). The robot says that training utterance verbatim.
+so it is chosen only when every neighbour was silent). The robot says that training
+utterance verbatim.
 
 Why a medoid rather than the single nearest neighbour: recognised speech is noisy and one
 neighbour's answer often is an idiosyncratic or misrecognised one; what several similar
