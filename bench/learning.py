@@ -8,16 +8,19 @@ Simulator (default shop, ``--interactions`` 178, default ASR noise, ground-truth
 - ``formation_accuracy``: per-frame formation (and its target) against the simulator's,
   frames where it has one.
 - ``utterance_ami``: adjusted mutual information of the shopkeeper-utterance clusters
-  against the true intents of those utterances (clusters fitted on recognised text and the
-  customer turn each one answers, as ``netrobot train`` does).
+  against the true intents of those utterances (clusters fitted on recognised text, as
+  ``netrobot train`` does); ``utterance_ami_intent_product`` against the true (intent,
+  product) of each utterance (clusters keep answers about different products apart).
 - ``accuracy``: spatial accuracy on held-out interactions (grouped 5-fold by interaction) of
   ``majority``, ``faithful_nb`` (the paper's) and ``improved``; ``sim_speech_similarity``.
 
 Real data (``../shared/data/camera-shop-hh/interactions.csv``, grouped 5-fold by trial,
-skipped when absent): ``real_spatial_accuracy`` and ``real_speech_similarity`` (TF-IDF cosine
-of predicted vs actual shopkeeper utterance) for majority, faithful NB, improved, nearest-
-neighbour retrieval and the best scikit-learn classifier tried. Speech classes come from our
-own utterance clusters in both data sets.
+skipped when absent): ``real_spatial_accuracy`` (output formation and target),
+``real_speech_similarity`` (TF-IDF cosine, 1-2-grams, sublinear tf, of what the robot says
+and what the shopkeeper said, over the rows where the shopkeeper spoke) and
+``real_speak_accuracy``, each for ``improved``, ``faithful_nb``, ``logreg``, ``knn_medoid``,
+``nn_retrieval`` and ``majority`` (:func:`netrobot.learning.evaluation.cross_validate`, the
+speech classes and their words from ``netrobot train``'s labeler, fitted per fold).
 
 Scale: ``train_s`` and ``peak_rss_mb`` of ``ShopkeeperModel.fit`` at 1x, 10x and 100x the
 simulated default corpus (rows repeated as new trials, each utterance with one word dropped
@@ -50,10 +53,11 @@ from netrobot.learning.baselines import (
     NearestNeighbourRetrieval,
 )
 from netrobot.learning.episodes import read_episode, rows_from_episode
-from netrobot.learning.evaluation import cross_validate, sklearn_models
+from netrobot.learning.evaluation import CachedLabelers, cross_validate, sklearn_models
 from netrobot.learning.formations import KIND_OF_TRUTH, FormationClassifier
-from netrobot.learning.labelers import ClustererLabeler
+from netrobot.learning.model import make_labeler
 from netrobot.learning.predictor import ShopkeeperPredictor
+from netrobot.learning.retrieval import KnnMedoidRetrieval
 from netrobot.learning.rows import ActionPair, read_interactions_csv
 from netrobot.learning.segmentation import segment
 from netrobot.learning.stops import StopLocations
@@ -75,6 +79,7 @@ def _truth(paths: list[Path]) -> dict[str, Any]:
     places: dict[int, list[tuple[float, str]]] = defaultdict(list)
     formations: dict[int, tuple[str, str]] = {}
     intents: dict[str, str] = {}
+    products: dict[str, str] = {}
     for m in read_messages(paths):
         if "/truth/" not in m.topic:
             continue
@@ -88,7 +93,9 @@ def _truth(paths: list[Path]) -> dict[str, Any]:
             formations[s.stamp_ns] = (KIND_OF_TRUTH[s.kind], target)
         elif "/truth/utterance/" in m.topic and s.role == "shopkeeper":
             intents[s.recognised_text] = s.intent
-    return {"tracks": tracks, "places": places, "formations": formations, "intents": intents}
+            products[s.recognised_text] = f"{s.intent}:{s.product or ''}"
+    return {"tracks": tracks, "places": places, "formations": formations, "intents": intents,
+            "intent_products": products}
 
 
 def stop_ari(truth: dict[str, Any], scenario) -> dict[str, Any]:
@@ -133,29 +140,36 @@ def formation_accuracy(truth: dict[str, Any], scenario) -> float:
     return round(ok / max(n, 1), 4)
 
 
-def utterance_ami(rows: list[ActionPair], intents: dict[str, str]) -> float:
+def utterance_ami(rows: list[ActionPair], truth: dict[str, dict[str, str]]) -> dict[str, float]:
+    """AMI of ``netrobot train``'s clusters against each true labelling of the utterances."""
     from sklearn.metrics import adjusted_mutual_info_score
 
-    said = [r for r in rows if r.shopkeeper_speech in intents]
+    said = [r for r in rows if r.shopkeeper_speech in truth["intents"]]
     texts = [r.shopkeeper_speech for r in said]
-    labels = UtteranceClusterer().fit(texts, context=[r.customer_speech for r in said]).labels_
-    return round(float(adjusted_mutual_info_score([intents[t] for t in texts], labels)), 4)
+    labels = UtteranceClusterer().fit(texts).labels_
+    return {name: round(float(adjusted_mutual_info_score([truth[key][t] for t in texts],
+                                                         labels)), 4)
+            for name, key in (("utterance_ami", "intents"),
+                              ("utterance_ami_intent_product", "intent_products"))}
 
 
 def compare(rows: list[ActionPair], *, with_baselines: bool) -> dict[str, dict[str, float]]:
-    """Grouped 5-fold spatial accuracy and speech similarity of each model."""
+    """Grouped 5-fold spatial accuracy, speech similarity and speak accuracy of each model,
+    every model on the same folds and the same fitted labeler per fold."""
     models: dict[str, Any] = {"majority": MajorityPredictor, "faithful_nb": FaithfulPredictor,
                               "improved": ShopkeeperPredictor}
     if with_baselines:
+        models["logreg"] = sklearn_models()["logistic_regression"]
+        models["knn_medoid"] = KnnMedoidRetrieval
         models["nn_retrieval"] = NearestNeighbourRetrieval
-        models.update({f"sklearn_{k}": v for k, v in sklearn_models().items()})
+    labelers = CachedLabelers(make_labeler)
     out: dict[str, dict[str, float]] = {}
     for name, make in models.items():
         t0 = time.perf_counter()
-        res = cross_validate(rows, make, 5, make_labeler=lambda: ClustererLabeler(
-            UtteranceClusterer()))
+        res = cross_validate(rows, make, 5, make_labeler=labelers)
         out[name] = {"spatial": round(res["spatial_accuracy"], 4),
-                     "speech": round(res["speech_similarity"], 4)}
+                     "speech": round(res["speech_similarity"], 4),
+                     "speak": round(res["speak_accuracy"], 4)}
         log(f"  {name}: {out[name]} ({time.perf_counter() - t0:.0f} s)")
     return out
 
@@ -233,7 +247,7 @@ def main(argv: list[str] | None = None) -> None:
         episode = read_episode(paths, progress=True)
         rows, _ = rows_from_episode(episode, scenario.site)
     result["sim_rows"] = len(rows)
-    result["utterance_ami"] = utterance_ami(rows, truth["intents"])
+    result.update(utterance_ami(rows, truth))
     log("simulated data, grouped 5-fold ...")
     sim_cmp = compare(rows, with_baselines=False)
     result["accuracy"] = {k: v["spatial"] for k, v in sim_cmp.items()}
@@ -243,6 +257,7 @@ def main(argv: list[str] | None = None) -> None:
         real_cmp = compare(read_interactions_csv(REAL), with_baselines=True)
         result["real_spatial_accuracy"] = {k: v["spatial"] for k, v in real_cmp.items()}
         result["real_speech_similarity"] = {k: v["speech"] for k, v in real_cmp.items()}
+        result["real_speak_accuracy"] = {k: v["speak"] for k, v in real_cmp.items()}
     log("training time and memory at scale ...")
     result["scale"] = scale(rows, [int(f) for f in args.scales.split(",") if f])
     result["train_s"] = {k: v["train_s"] for k, v in result["scale"].items()}

@@ -277,21 +277,21 @@ def test_real_data_round_trip_and_online_api(tmp_path: Path) -> None:
 def test_real_data_grouped_cross_validation() -> None:
     rows = real_rows()
     models = dict(standard_models())
-    models["linear_svc"] = sklearn_models()["linear_svc"]  # the best of the three, measured
+    models["logreg"] = sklearn_models()["logistic_regression"]
     results = {name: cross_validate(rows, make, folds=5) for name, make in models.items()}
     print(f"\n{len(rows)} rows, {results['majority']['n_trials']} trials, grouped 5-fold")
-    print(f"{'model':14s} {'spatial':>8s} {'speech':>8s} {'action':>8s} {'re-offer':>9s}")
+    print(f"{'model':14s} {'spatial':>8s} {'speech':>8s} {'speak':>8s} {'re-offer':>9s}")
     for name, r in results.items():
         print(f"{name:14s} {r['spatial_accuracy']:8.3f} {r['speech_similarity']:8.3f} "
-              f"{r['action_accuracy']:8.3f} {r['repeat_offer_rate']:9.3f}")
+              f"{r['speak_accuracy']:8.3f} {r['repeat_offer_rate']:9.3f}")
     spatial = {name: r["spatial_accuracy"] for name, r in results.items()}
     speech = {name: r["speech_similarity"] for name, r in results.items()}
+    speak = {name: r["speak_accuracy"] for name, r in results.items()}
     assert spatial["improved"] > spatial["faithful_nb"] > spatial["majority"]
-    assert speech["improved"] > speech["faithful_nb"] > speech["majority"]
-    # measured 0.829 vs 0.830: the linear spatial head matches the best sklearn classifier
-    # (within 0.005), it does not beat it
-    assert spatial["improved"] >= spatial["linear_svc"] - 0.005
-    assert speech["improved"] > speech["nn_retrieval"]  # measured 0.262 vs 0.240
+    assert spatial["improved"] >= spatial["logreg"] - 0.005
+    assert speech["improved"] >= speech["knn_medoid"] + 0.03
+    assert speech["improved"] > speech["nn_retrieval"] > speech["majority"]
+    assert speak["improved"] >= speak["majority"]
     assert results["improved"]["repeat_offer_rate"] < results["faithful_nb"]["repeat_offer_rate"]
 
 

@@ -26,6 +26,8 @@ EVALUATED = {  # report name -> predictor factory name
     "majority": "majority",
     "faithful": "faithful",
     "improved": "improved",
+    "logreg": "logreg",
+    "knn_medoid": "knn_medoid",
     "nn_retrieval": "nn_retrieval",
 }
 
@@ -55,44 +57,28 @@ def _read(inputs: tuple[str, ...], site: str, progress: bool, stops: Any = None,
 
 
 def _factory(name: str) -> Callable[[], Any]:
-    from netrobot.learning.baselines import NearestNeighbourRetrieval
+    from netrobot.learning.evaluation import sklearn_models
     from netrobot.learning.model import make_predictor
+    from netrobot.learning.retrieval import KnnMedoidRetrieval
 
     if name == "nn_retrieval":
+        from netrobot.learning.baselines import NearestNeighbourRetrieval
+
         return NearestNeighbourRetrieval
+    if name == "knn_medoid":
+        return KnnMedoidRetrieval
+    if name == "logreg":
+        return sklearn_models()["logistic_regression"]
     return lambda: make_predictor(name)
-
-
-class _CachedLabelers:
-    """One fitted speech labeler per training fold, shared by all compared models (the
-    folds of :func:`cross_validate` are deterministic, so each model sees the same ones)."""
-
-    def __init__(self) -> None:
-        self.cache: dict[tuple[int, ...], Any] = {}
-
-    def __call__(self) -> Any:
-        return _LabelerProxy(self.cache)
-
-
-class _LabelerProxy:
-    def __init__(self, cache: dict[tuple[int, ...], Any]) -> None:
-        self.cache = cache
-
-    def fit(self, rows):
-        from netrobot.learning.model import make_labeler
-
-        key = tuple(id(r) for r in rows)
-        if key not in self.cache:
-            self.cache[key] = make_labeler().fit(rows)
-        return self.cache[key]
 
 
 def _cv(rows, names, folds: int, progress: bool) -> dict[str, Any]:
     from tqdm import tqdm
 
-    from netrobot.learning.evaluation import cross_validate
+    from netrobot.learning.evaluation import CachedLabelers, cross_validate
+    from netrobot.learning.model import make_labeler
 
-    labelers = _CachedLabelers()
+    labelers = CachedLabelers(make_labeler)
     out: dict[str, Any] = {}
     for name in tqdm(names, desc="cross-validating", unit="model", disable=not progress):
         try:
@@ -218,9 +204,10 @@ def evaluate(inputs: tuple[str, ...], folds: int, predictors: tuple[str, ...], s
              output: Path | None, progress: bool, damage: DamageLog | None) -> None:
     """Cross-validate predictors by trial; metrics JSON on stdout.
 
-    Per model: spatial_accuracy (formation, target and location right), speech_similarity
-    (TF-IDF cosine of the said and the actual utterance), action_accuracy, repeat-offer
-    rates, the formation confusion matrix and per-fold values.
+    Per model: spatial_accuracy (output formation and target right), speech_similarity
+    (TF-IDF cosine of the said and the actual utterance, over the rows where the
+    shopkeeper spoke), speak_accuracy (speaks exactly when the shopkeeper spoke),
+    action_accuracy, repeat-offer rates, the formation confusion matrix and per-fold values.
     """
     import orjson
 

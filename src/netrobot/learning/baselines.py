@@ -31,22 +31,30 @@ class MajorityPredictor:
     """
 
     def fit(self, rows: Sequence[ActionPair], y: Sequence[Hashable]) -> MajorityPredictor:
-        del rows
         labels = list(y)
         self.label_ = Counter(labels).most_common(1)[0][0]
+        self.utterance_: str | None = None
         if all(isinstance(a, ResponseLabel) for a in labels):
             spatial = Counter(a.spatial for a in labels).most_common(1)[0][0]
             spoken = [a.speech for a in labels if a.speech != NONE]
-            speech = (Counter(spoken).most_common(1)[0][0]
-                      if 2 * len(spoken) > len(labels) else NONE)
+            speaks = 2 * len(spoken) > len(labels)
+            speech = Counter(spoken).most_common(1)[0][0] if speaks else NONE
             self.label_ = ResponseLabel(speech, *spatial)
+            said = [r.shopkeeper_speech for r in rows if r.shopkeeper_speech != NONE]
+            self.utterance_ = Counter(said).most_common(1)[0][0] if speaks and said else NONE
         return self
 
     def predict(self, rows: Sequence[ActionPair]) -> list[Hashable]:
         return [self.label_] * len(rows)
 
+    def predict_utterances(self, rows: Sequence[ActionPair]) -> list[str | None]:
+        """The most frequent training utterance when the shopkeeper mostly spoke (its
+        class's words may be a junk cluster's silence); None: the class's words."""
+        return [getattr(self, "utterance_", None)] * len(rows)
+
     def to_config(self) -> dict[str, Any]:
-        return {"kind": "MajorityPredictor", "label": encode_labels([self.label_])}
+        return {"kind": "MajorityPredictor", "label": encode_labels([self.label_]),
+                "utterance": getattr(self, "utterance_", None)}
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {}
@@ -59,6 +67,7 @@ class MajorityPredictor:
         check_kind(config, "MajorityPredictor")
         self = cls()
         (self.label_,) = decode_labels(config["label"])
+        self.utterance_ = config.get("utterance")
         return self
 
 

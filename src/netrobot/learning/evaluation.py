@@ -51,6 +51,7 @@ from netrobot.learning.features import (
 from netrobot.learning.labelers import ActionLabeler, ReferenceClusterLabeler
 from netrobot.learning.labels import ResponseLabel, place_of, spatial_of
 from netrobot.learning.predictor import Predictor, ShopkeeperPredictor
+from netrobot.learning.retrieval import KnnMedoidRetrieval
 from netrobot.learning.rows import FORMATIONS, NONE, ActionPair
 from netrobot.learning.similarity import SpeechSimilarity, spoke
 from netrobot.messages import InteractionEvent
@@ -126,6 +127,25 @@ def _as_action(label: Hashable) -> ResponseLabel:
     if isinstance(label, tuple) and len(label) == 4:
         return ResponseLabel(*label)
     raise TypeError(f"a model predicted {label!r}, not a ResponseLabel")
+
+
+class CachedLabelers:
+    """A ``make_labeler`` for :func:`cross_validate` that fits one labeler per training
+    fold and shares it among every model compared (the folds are deterministic, so each
+    model sees the same ones and the clustering is done once per fold)."""
+
+    def __init__(self, make: Callable[[], ActionLabeler]) -> None:
+        self.make = make
+        self.cache: dict[tuple[int, ...], ActionLabeler] = {}
+
+    def __call__(self) -> CachedLabelers:
+        return self
+
+    def fit(self, rows: Sequence[ActionPair]) -> ActionLabeler:
+        key = tuple(id(r) for r in rows)
+        if key not in self.cache:
+            self.cache[key] = self.make().fit(rows)
+        return self.cache[key]
 
 
 def said_by(model: Any, rows: Sequence[ActionPair], predicted: Sequence[ResponseLabel],
@@ -337,6 +357,7 @@ def standard_models() -> dict[str, Callable[[], Predictor]]:
         "faithful_nb": FaithfulPredictor,
         "improved": ShopkeeperPredictor,
         "nn_retrieval": NearestNeighbourRetrieval,
+        "knn_medoid": KnnMedoidRetrieval,
     }
 
 

@@ -69,9 +69,19 @@ def placed_utterances(
             if len(v) >= min_support}
 
 
+MAX_COMPARED = 300
+"""Members compared per (class, place): the comparison is quadratic, so a larger group is
+represented by a seeded sample of its members (the typical wording of a big group is all
+but certain to be drawn; as :class:`~netrobot.learning.utterances.UtteranceClusterer`'s
+``max_typical_members``)."""
+
+
 def _anchored_typical(texts: Sequence[str], anchor: str) -> str:
     """The member most like the others and like ``anchor`` (the cluster's typical
     utterance): the cluster's way of saying it, said here, not a misrecognised member."""
+    if len(texts) > MAX_COMPARED:
+        keep = np.sort(np.random.default_rng(0).choice(len(texts), MAX_COMPARED, replace=False))
+        texts = [texts[i] for i in keep]
     sets = [speech_terms(t, bigrams=False) for t in texts]
     ref = speech_terms(anchor, bigrams=False)
     scores = [sum(_jaccard(s, o) for o in sets) + _jaccard(s, ref) for s in sets]

@@ -27,9 +27,9 @@ from netrobot.learning.features import BASE_GROUPS, HISTORY_GROUPS, extract_feat
 from netrobot.learning.rows import ActionPair
 from netrobot.learning.similarity import SpeechSimilarity
 
-KNN_K = 10
-"""Neighbours of :class:`KnnMedoidRetrieval` (measured on the real data, grouped 5-fold:
-speech similarity is flat between about 8 and 20)."""
+KNN_K = 20
+"""Neighbours of :class:`KnnMedoidRetrieval`: its best on the real data (grouped 5-fold,
+speech similarity by k: 5: 0.115, 10: 0.130, 20: 0.136, 40: 0.134, 80: 0.133)."""
 _CHUNK = 512
 
 
