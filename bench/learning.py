@@ -227,6 +227,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--interactions", type=int, default=178)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--scales", default="1,10,100", help="corpus multiples to time training at")
+    p.add_argument("--real", type=Path, default=REAL,
+                   help="the real interactions CSV (skipped when absent)")
     p.add_argument("--fit-child", nargs=2, metavar=("CSV", "FACTOR"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.fit_child:
@@ -252,9 +254,9 @@ def main(argv: list[str] | None = None) -> None:
     sim_cmp = compare(rows, with_baselines=False)
     result["accuracy"] = {k: v["spatial"] for k, v in sim_cmp.items()}
     result["sim_speech_similarity"] = {k: v["speech"] for k, v in sim_cmp.items()}
-    if REAL.exists():
+    if args.real.is_file():
         log("real data, grouped 5-fold ...")
-        real_cmp = compare(read_interactions_csv(REAL), with_baselines=True)
+        real_cmp = compare(read_interactions_csv(args.real), with_baselines=True)
         result["real_spatial_accuracy"] = {k: v["spatial"] for k, v in real_cmp.items()}
         result["real_speech_similarity"] = {k: v["speech"] for k, v in real_cmp.items()}
         result["real_speak_accuracy"] = {k: v["speak"] for k, v in real_cmp.items()}

@@ -13,17 +13,17 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
-import snowballstemmer
 from sklearn.decomposition import TruncatedSVD
 from sklearn.feature_extraction.text import ENGLISH_STOP_WORDS, TfidfVectorizer
 from sklearn.preprocessing import normalize
+
+from netrobot.learning.features import stem
 
 NONE = "NONE"
 """The dataset's "no speech" value: it (and the empty string) becomes a zero vector."""
 
 _TOKEN = re.compile(r"[a-z0-9]+")
 _APOSTROPHE = re.compile(r"['’`]")
-_STEMMER = snowballstemmer.stemmer("porter")
 
 
 def tokens(text: str, *, stopword_fallback: bool = True) -> list[str]:
@@ -39,7 +39,7 @@ def tokens(text: str, *, stopword_fallback: bool = True) -> list[str]:
     kept = [w for w in words if w not in ENGLISH_STOP_WORDS]
     if not kept and stopword_fallback:
         kept = words
-    return _STEMMER.stemWords(kept)
+    return [stem(w) for w in kept]  # cached: a corpus repeats its words
 
 
 def ngrams(toks: Sequence[str], ngram_range: tuple[int, int]) -> list[str]:
