@@ -102,6 +102,17 @@ class ShopkeeperPredictor:
        improved --predictor faithful``), speech similarity 0.295 vs the paper's model
        0.236, repeated offers 0.8 % vs 1.35 % (the humans: 1.5 %).
 
+    4. **Words** (``wording="expected"``, default): what the robot says is chosen by
+       :class:`~netrobot.learning.speech_choice.UtteranceChooser` from ``predict_proba``:
+       the training utterance with the highest expected similarity to the shopkeeper's,
+       silent when the silent actions hold over 90 % (``predict_said``). The single most
+       probable class is often a junk or near-singleton one on the real data; the expected
+       similarity pools the many classes that say nearly the same. Real data, grouped
+       5-fold (``netrobot evaluate CSV``): speech similarity 0.182 against the class's
+       typical utterance 0.113 and k-NN medoid retrieval 0.136; speak accuracy 0.864
+       (always speaking: 0.814). ``wording="class"`` (and models saved before) say the
+       predicted class's typical utterance.
+
     ``predict_proba`` is P(spatial | x) * P(action | x, spatial) (sums to 1 per row);
     ``predict`` takes the most probable spatial target, then the most probable action with
     it, and :meth:`predict_with_confidence` / :meth:`predict_next` return that action's
