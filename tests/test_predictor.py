@@ -16,6 +16,7 @@ from netrobot.learning.baselines import (
     NearestNeighbourRetrieval,
 )
 from netrobot.learning.evaluation import (
+    CachedLabelers,
     cross_validate,
     formation_confusion,
     sklearn_models,
@@ -25,6 +26,7 @@ from netrobot.learning.evaluation import (
 from netrobot.learning.features import TrialHistory, extract_features
 from netrobot.learning.labelers import ReferenceClusterLabeler
 from netrobot.learning.labels import ResponseLabel, place_of
+from netrobot.learning.model import make_labeler
 from netrobot.learning.predictor import ShopkeeperPredictor
 from netrobot.learning.rows import NONE, ActionPair, read_interactions_csv, trials
 
@@ -278,7 +280,9 @@ def test_real_data_grouped_cross_validation() -> None:
     rows = real_rows()
     models = dict(standard_models())
     models["logreg"] = sklearn_models()["logistic_regression"]
-    results = {name: cross_validate(rows, make, folds=5) for name, make in models.items()}
+    labelers = CachedLabelers(make_labeler)  # netrobot train's speech classes, as the bench
+    results = {name: cross_validate(rows, make, folds=5, make_labeler=labelers)
+               for name, make in models.items()}
     print(f"\n{len(rows)} rows, {results['majority']['n_trials']} trials, grouped 5-fold")
     print(f"{'model':14s} {'spatial':>8s} {'speech':>8s} {'speak':>8s} {'re-offer':>9s}")
     for name, r in results.items():
