@@ -190,8 +190,12 @@ def test_a_replayed_shop_gets_one_robot_action_per_customer_action(world, zenoh_
     assert {a.model_version for a in actions} == {model_version_of(model)}
     typical = {t for t in [*model.labeler_.utterances_.values(),
                            *model.labeler_.placed_.values()] if t != "NONE"}
+    # the robot says what a shopkeeper said: a training utterance the improved model's
+    # chooser kept (or, for other predictors, a class's typical one)
+    chooser = getattr(model.predictor_, "chooser_", None)
+    sayable = typical | set(chooser.texts_ if chooser is not None else ())
     spoken = [a.speech_text for a in actions if a.speech_text is not None]
-    assert spoken and set(spoken) <= typical
+    assert spoken and set(spoken) <= sayable
     assert all(a.target_formation in ("waiting", "face_to_face", "present_object")
                for a in actions)
     locations = [a.target_location for a in actions if a.target_location is not None]
