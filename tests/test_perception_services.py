@@ -131,12 +131,13 @@ def test_the_robot_publishing_its_pose_labels_its_track(pipeline):
     state = SamplePublisher(camera_peer, keys.key("robot", "state", "robot-1", site=SITE),
                             RobotState.schema_name, source="robot-1")
     state.wait_for_subscribers()
-    for _ in range(5):
-        state.put(RobotState(stamp_ns=time.time_ns(), frame_id="map", source="robot-1", seq=0,
-                             robot_id="robot-1", x=robot_xy[0] + 0.03, y=robot_xy[1],
-                             theta_rad=0.0, speaking=False, moving=False))
-        time.sleep(0.02)
-    _send(renderer, pub, PersonPose(*robot_xy, 0.0, 1.20, 0.50), 30)  # seen from above
+    body = PersonPose(*robot_xy, 0.0, 1.20, 0.50)  # seen from above
+    for i in range(30):  # the robot publishes its pose as it goes, beside the frames
+        state.put(RobotState(stamp_ns=T0 + round(i / 30 * 1e9), frame_id="map",
+                             source="robot-1", seq=0, robot_id="robot-1",
+                             x=robot_xy[0] + 0.03, y=robot_xy[1], theta_rad=0.0,
+                             speaking=False, moving=False))
+        _send(renderer, pub, body, 1, t0=i / 30)
     wait_until(lambda: any(t.state == "confirmed" and t.agent_id for t in tracks),
                what="labelled robot track")
     robot = [t for t in tracks if t.agent_id]
