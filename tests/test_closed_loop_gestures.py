@@ -54,7 +54,7 @@ def _is_offer(text):
 
 @pytest.mark.xfail(strict=False, reason=(
     "open (issue 21): in 1 of 3 runs on the merged main the robot offered help again after a "
-    "silent head shake (the shake reached the behaviour service too late to join the row)"))
+    "silent head shake; it passed alone and on the branch (cause not found)"))
 def test_a_head_shake_alone_declines_and_the_robot_does_not_offer_again(model, recognizer):
     plans = [CustomerPlan((Visit("sony", decline=True, decline_by="silent_shake", browse_s=3.0),
                            Visit("panasonic", decline=True, decline_by="silent_shake",
