@@ -9,7 +9,7 @@ from typing import Any
 import click
 
 from netrobot.bus.session import SessionSettings, open_session
-from netrobot.cli.options import service_options, session_options, stop_event
+from netrobot.cli.options import service_options, session_options, stop_event, tracks_option
 from netrobot.cli.paths import OUTPUT_DIR
 from netrobot.errors import NetrobotError
 from netrobot.shop.site import Site
@@ -52,9 +52,7 @@ def recording_cues(paths: Sequence[Path], recognizer: Any, site: Site, *,
 
 @click.command()
 @_model
-@click.option("--tracks", "track_kind", type=click.Choice(["perception", "truth"]),
-              default="perception", show_default=True,
-              help="Whose tracks say where the robot and the shopkeeper are.")
+@tracks_option("track_kind")
 @service_options()
 @session_options(site_description=True)
 def gestures(model_dir: Path | None, track_kind: str, site: Site, settings: SessionSettings,

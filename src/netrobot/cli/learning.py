@@ -16,9 +16,9 @@ from typing import Any
 
 import click
 
-from netrobot.cli.options import site_option, skip_damaged_option
+from netrobot.cli.options import site_option, skip_damaged_option, tracks_option
 from netrobot.cli.paths import MODEL_OUTPUT, OUTPUT_DIR, OUTPUT_FILE_OR_STDOUT
-from netrobot.keys import DEFAULT_SITE, TRACK_SOURCES
+from netrobot.keys import DEFAULT_SITE
 from netrobot.recording.reader import DamageLog
 
 PREDICTOR_CHOICES = ("improved", "faithful", "majority")
@@ -140,10 +140,7 @@ _inputs = click.argument("inputs", nargs=-1, required=True,
                          type=click.Path(path_type=str))
 _site = site_option(help="The site of MCAP inputs (its places name the stop locations): a "
                     "shipped site's name or a site file.")
-_tracks = click.option(
-    "--tracks", type=click.Choice(TRACK_SOURCES), default="perception", show_default=True,
-    help="Track source of MCAP inputs: the network's tracker, or (for ablations on "
-         "simulated recordings) the simulator's ground truth.")
+_tracks = tracks_option()
 _progress = click.option("--progress/--no-progress", default=True, show_default=True,
                          help="Progress bars on stderr.")
 

@@ -181,3 +181,15 @@ skip_damaged_option = click.option(
 )
 """``--skip-damaged``: the command gets ``damage``, a DamageLog for readers' ``on_damage``
 (None without the flag: damage stops the command with one line)."""
+
+
+def tracks_option(dest: str = "tracks") -> Callable:
+    """``--tracks perception|truth``: the network's tracker by default; the simulator's ground
+    truth only as an explicit ablation on simulated recordings (ground truth only scores)."""
+    from netrobot.keys import TRACK_SOURCES
+
+    return click.option(
+        "--tracks", dest, type=click.Choice(TRACK_SOURCES), default="perception",
+        show_default=True,
+        help="Whose tracks: the network's tracker, or (for ablations on simulated data) the "
+             "simulator's ground truth.")
